@@ -1,0 +1,34 @@
+# Two entry points for a fresh machine (see README.md):
+#   make dive   set up a venv, run the paper's dive scenario closed loop over DDS,
+#               record it to an MCAP bag, print the summary and write plots (out/)
+#   make test   set up the venv and run every test
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+OUT ?= out
+
+.PHONY: setup dive headless test bench clean
+
+$(VENV)/.stamp: requirements.txt requirements-core.txt requirements-test.txt setup.py
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements-test.txt
+	$(PY) -m pip install --quiet --no-deps -e .
+	touch $@
+
+setup: $(VENV)/.stamp
+
+dive: setup
+	$(PY) -m auv_dive_interfaces.bringup --out $(OUT)
+
+headless: setup
+	$(PY) -m auv_dive_control.scenario_cli --out $(OUT)/headless
+
+test: setup
+	$(PY) -m pytest -q
+
+bench: setup
+	for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+clean:
+	rm -rf $(VENV) $(OUT) build install log
