@@ -1,0 +1,344 @@
+"""Robust reading of rosbag2 MCAP bags, finished or not (truncated, killed recorder).
+
+The MCAP file is scanned record by record with every length checked against the bytes
+left in the file, so a cut anywhere (inside the magic/header, mid-chunk, before the
+footer) gives either a :class:`BagReadError` naming the offset (nothing usable) or the
+readable prefix with ``Bag.truncated`` set and ``Bag.problem`` saying where and why.
+Scanning never seeks past the end and never waits for data, so it cannot hang.
+"""
+from __future__ import annotations
+
+import os
+import struct
+import warnings
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+from typing import Any, Iterable, Iterator, NamedTuple
+
+import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Message,
+                          Metadata, Schema)
+from mcap.stream_reader import breakup_chunk
+
+from .errors import BagReadError, MissingTopicsError, TruncatedBagError
+from .msgdefs import deserialize, register_schema, typestore
+from .writer import RUN_CONFIG_RECORD
+
+MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
+_RECORD_HEAD = struct.Struct('<BQ')
+
+
+class RawMessage(NamedTuple):
+    """One serialized message of a bag (times in ns)."""
+
+    topic: str
+    msgtype: str
+    log_time: int
+    publish_time: int
+    data: bytes
+    sequence: int
+
+
+@dataclass
+class TopicInfo:
+    """A topic of a bag: type, message count, offered QoS (rosbag2 v9 dicts), schema."""
+
+    name: str
+    msgtype: str
+    count: int = 0
+    qos: list[dict[str, Any]] = field(default_factory=list)
+    definition: str = ''
+    rihs01: str = ''
+
+
+@dataclass
+class ScanResult:
+    """What a scan of an MCAP file found."""
+
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    metadata: list[Metadata] = field(default_factory=list)
+    attachments: list[Attachment] = field(default_factory=list)
+    header: Header | None = None
+    start: int = 0
+    end: int = 0
+    data_end: bool = False
+    finished: bool = False
+    good_offset: int = 0        # bytes up to the last complete record of the data section
+    problem: str | None = None  # why scanning stopped early (None: complete file)
+
+
+def _parse(opcode: int, body: bytes) -> Any:
+    stream = ReadDataStream(BytesIO(body))
+    cls = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+           Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment,
+           Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}.get(opcode)
+    if opcode == Opcode.MESSAGE:
+        return Message.read(stream, len(body))
+    return cls.read(stream) if cls is not None else None
+
+
+def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
+    """Yield the data-section records of an MCAP file (chunks expanded) in file order.
+
+    Stops at DataEnd or at the first incomplete/corrupt record; ``result`` receives the
+    offset of the last good record and the reason (``problem``).
+
+    Raises:
+        BagReadError: the file is not MCAP or is cut inside its magic/header.
+    """
+    size = path.stat().st_size
+    with open(path, 'rb') as f:
+        magic = f.read(8)
+        if len(magic) < 8 or magic != MAGIC[:len(magic)] or size < 8:
+            what = 'truncated inside the MCAP magic' if magic == MAGIC[:len(magic)] \
+                else 'not an MCAP file (bad magic)'
+            msg = f'{str(path)!r}: {what} ({size} bytes); nothing is readable'
+            raise BagReadError(msg)
+        offset = 8
+        first = True
+        while True:
+            head = f.read(9)
+            if len(head) < 9:
+                result.problem = (f'file ends at byte {size} before the end of the data '
+                                  f'section (unfinished or truncated bag)')
+                break
+            opcode, length = _RECORD_HEAD.unpack(head)
+            if length > size - offset - 9:
+                result.problem = (f'record (opcode 0x{opcode:02x}, {length} bytes) at byte '
+                                  f'{offset} is cut off: file ends at byte {size}')
+                break
+            body = f.read(length)
+            try:
+                record = _parse(opcode, body)
+                if isinstance(record, Chunk):
+                    inner = breakup_chunk(record, validate_crc=True)
+            except Exception as exc:  # corrupt record: keep the prefix
+                result.problem = f'corrupt record (opcode 0x{opcode:02x}) at byte {offset}: {exc}'
+                break
+            if first:
+                if not isinstance(record, Header):
+                    msg = f'{str(path)!r}: first record is not an MCAP header'
+                    raise BagReadError(msg)
+                first = False
+            offset += 9 + length
+            if isinstance(record, Chunk):
+                yield from inner
+            elif isinstance(record, DataEnd):
+                result.good_offset = offset
+                result.data_end = True
+                break
+            elif record is not None:
+                yield record
+            result.good_offset = offset
+        if first:
+            msg = f'{str(path)!r}: truncated inside the MCAP header ({size} bytes)'
+            raise BagReadError(msg)
+        if result.data_end:
+            f.seek(max(0, size - 8))
+            tail = f.read(8)
+            result.finished = tail == MAGIC and size >= 8 + 37
+            if not result.finished:
+                result.problem = f'summary/footer is incomplete (file ends at byte {size})'
+
+
+def scan(path: Path) -> ScanResult:
+    """Scan an MCAP file: schemas, channels, per-channel counts, metadata, attachments."""
+    res = ScanResult()
+    start, end = 2**63 - 1, 0
+    counts = res.counts
+    for rec in iter_records(path, res):
+        if isinstance(rec, Message):
+            counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
+            if rec.log_time < start:
+                start = rec.log_time
+            if rec.log_time > end:
+                end = rec.log_time
+        elif isinstance(rec, Channel):
+            res.channels[rec.id] = rec
+        elif isinstance(rec, Schema):
+            res.schemas[rec.id] = rec
+        elif isinstance(rec, Metadata):
+            res.metadata.append(rec)
+        elif isinstance(rec, Attachment):
+            res.attachments.append(rec)
+        elif isinstance(rec, Header):
+            res.header = rec
+    res.start, res.end = (start, end) if counts else (0, 0)
+    return res
+
+
+def parse_qos_text(text: str) -> list[dict[str, Any]]:
+    """Parse offered_qos_profiles as stored in channel metadata (YAML list text)."""
+    if not text.strip():
+        return []
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return []
+    return [dict(v) for v in value] if isinstance(value, list) else []
+
+
+def find_mcap(path: Path) -> tuple[Path, Path, dict[str, Any] | None]:
+    """Return (bag dir, MCAP file, metadata.yaml mapping or None) for a bag dir or file."""
+    if path.is_file():
+        return path.parent, path, None
+    if not path.is_dir():
+        msg = f'bag {str(path)!r} does not exist'
+        raise BagReadError(msg)
+    meta = None
+    meta_path = path / 'metadata.yaml'
+    if meta_path.is_file():
+        try:
+            meta = yaml.safe_load(meta_path.read_text(encoding='utf8'))
+            meta = meta['rosbag2_bagfile_information']
+        except (yaml.YAMLError, TypeError, KeyError) as exc:
+            msg = f'{str(meta_path)!r} is not rosbag2 metadata: {exc}'
+            raise BagReadError(msg) from exc
+        files = meta.get('relative_file_paths') or []
+        if files and (path / files[0]).is_file():
+            return path, path / files[0], meta
+    found = sorted(path.glob('*.mcap'))
+    if not found:
+        msg = f'bag directory {str(path)!r} holds no .mcap file'
+        raise BagReadError(msg)
+    return path, found[0], meta
+
+
+class Bag:
+    """A bag opened for reading; see :func:`open_bag`."""
+
+    def __init__(self, path: str | os.PathLike[str], strict: bool = False) -> None:
+        self.path, self.mcap_path, self.metadata = find_mcap(Path(path))
+        self.scan = scan(self.mcap_path)
+        self.finished = self.scan.finished
+        self.truncated = self.scan.problem is not None
+        self.problem = self.scan.problem
+        if self.truncated:
+            text = f'bag {str(self.path)!r} is unfinished/truncated: {self.problem}; ' \
+                   f'reading the first {sum(self.scan.counts.values())} messages ' \
+                   f'(run `bag recover {self.path}` to rebuild it)'
+            if strict:
+                raise TruncatedBagError(text)
+            warnings.warn(text, stacklevel=2)
+        self.topics: dict[str, TopicInfo] = {}
+        for cid, ch in self.scan.channels.items():
+            schema = self.scan.schemas.get(ch.schema_id)
+            msgtype = schema.name if schema else ''
+            definition = schema.data.decode() if schema else ''
+            if ch.topic in self.topics:
+                self.topics[ch.topic].count += self.scan.counts.get(cid, 0)
+                continue
+            self.topics[ch.topic] = TopicInfo(
+                ch.topic, msgtype, self.scan.counts.get(cid, 0),
+                parse_qos_text(ch.metadata.get('offered_qos_profiles', '')), definition,
+                ch.metadata.get('topic_type_hash', ''))
+        if self.metadata:
+            for entry in self.metadata.get('topics_with_message_count', []):
+                meta = entry.get('topic_metadata', {})
+                info = self.topics.get(meta.get('name'))
+                qos = meta.get('offered_qos_profiles')
+                if info is not None and isinstance(qos, list) and qos:
+                    info.qos = [dict(q) for q in qos]
+
+    @property
+    def message_count(self) -> int:
+        """Number of readable messages."""
+        return sum(t.count for t in self.topics.values())
+
+    @property
+    def start_time(self) -> int:
+        """Earliest log time, ns (0 for an empty bag)."""
+        return self.scan.start
+
+    @property
+    def end_time(self) -> int:
+        """Latest log time, ns."""
+        return self.scan.end
+
+    @property
+    def run_config(self) -> dict[str, str]:
+        """The run configuration embedded by the recorder ({} if none)."""
+        for rec in self.scan.metadata:
+            if rec.name == RUN_CONFIG_RECORD:
+                return dict(rec.metadata)
+        return {}
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """rosbag2 custom_data of metadata.yaml ({} if none)."""
+        if not self.metadata:
+            return {}
+        return dict(self.metadata.get('custom_data') or {})
+
+    def resolve(self, name: str) -> str | None:
+        """Return the bag's topic for ``name`` ('odom' matches '/odom' and '/ns/odom')."""
+        if name in self.topics:
+            return name
+        full = '/' + name.lstrip('/')
+        if full in self.topics:
+            return full
+        ends = [t for t in self.topics if t.endswith(full)]
+        return ends[0] if len(ends) == 1 else None
+
+    def require(self, names: Iterable[str]) -> dict[str, str]:
+        """Map each needed topic name to the bag's topic; raise MissingTopicsError naming gaps.
+
+        A topic with zero readable messages counts as missing.
+        """
+        found: dict[str, str] = {}
+        missing: list[str] = []
+        for name in names:
+            topic = self.resolve(name)
+            if topic is None or self.topics[topic].count == 0:
+                missing.append(name)
+            else:
+                found[name] = topic
+        if missing:
+            have = ', '.join(f'{t} ({i.count})' for t, i in sorted(self.topics.items()))
+            msg = (f'bag {str(self.path)!r} lacks topic(s) {", ".join(missing)} '
+                   f'(has: {have or "no topics"})')
+            raise MissingTopicsError(msg, missing)
+        return found
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+        """Yield the readable messages in file (= recording) order, optionally filtered."""
+        wanted = None if topics is None else {self.resolve(t) or t for t in topics}
+        channels: dict[int, tuple[str, str]] = {}
+        result = ScanResult()
+        for rec in iter_records(self.mcap_path, result):
+            if isinstance(rec, Channel):
+                schema = self.scan.schemas.get(rec.schema_id)
+                channels[rec.id] = (rec.topic, schema.name if schema else '')
+            elif isinstance(rec, Message):
+                topic, msgtype = channels.get(rec.channel_id, ('', ''))
+                if wanted is None or topic in wanted:
+                    yield RawMessage(topic, msgtype, rec.log_time, rec.publish_time,
+                                     rec.data, rec.sequence)
+
+    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[RawMessage, Any]]:
+        """Yield (raw, decoded message) pairs; types come from the bag's own schemas."""
+        store = typestore()
+        for info in self.topics.values():
+            if info.msgtype and info.msgtype not in store.fielddefs and info.definition:
+                register_schema(info.msgtype, info.definition)
+        for raw in self.messages(topics):
+            yield raw, deserialize(raw.data, raw.msgtype)
+
+
+def open_bag(path: str | os.PathLike[str], strict: bool = False) -> Bag:
+    """Open a bag directory (or its .mcap file) for reading.
+
+    Args:
+        path: bag directory (with or without metadata.yaml) or an .mcap file.
+        strict: raise TruncatedBagError for an unfinished bag instead of warning and
+            reading its readable prefix.
+
+    Raises:
+        BagReadError: the path is no bag, or nothing in it is readable.
+    """
+    return Bag(path, strict=strict)

@@ -1,0 +1,275 @@
+"""Recorder node ``auv_dive_recorder``: every message of the run into a rosbag2 MCAP bag.
+
+Subscriptions are raw (serialized CDR, never deserialized) with the publishers' offered
+reliability/durability (best effort if any publisher is best effort, transient local if
+all are) and a deep reader queue; offered QoS profiles go into the channel metadata and
+metadata.yaml. Log time = receive time on the node's clock (system time, or sim time with
+``use_sim_time``); publish time = the DDS source timestamp. Chunks are written and flushed
+at least every ``max_chunk_interval`` s, which bounds the loss after a SIGKILL
+(``bag recover PATH`` rebuilds the bag). SIGINT/SIGTERM close the bag cleanly.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable
+
+import rclpy
+from rcl_interfaces.msg import (IntegerRange, FloatingPointRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+from auv_dive_interfaces.topics import ALL_TOPICS as RUN_TOPICS
+
+from .errors import BagError
+from .msgdefs import message_class
+from .writer import BagWriter, qos_dict, run_config
+
+COMPRESSIONS = ('zstd', 'lz4', 'none')
+
+
+def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
+    """Convert an rclpy QoS profile (e.g. a publisher's offered QoS) to rosbag2 v9 form."""
+    def name(policy: Any) -> str:
+        return policy.name.lower() if hasattr(policy, 'name') else str(policy)
+
+    return qos_dict(history=name(qos.history), depth=qos.depth,
+                    reliability=name(qos.reliability), durability=name(qos.durability),
+                    deadline_ns=qos.deadline.nanoseconds, lifespan_ns=qos.lifespan.nanoseconds,
+                    liveliness=name(qos.liveliness),
+                    liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds,
+                    avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+
+
+def _desc(text: str, **kw: Any) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, **kw)
+
+
+class Recorder(Node):
+    """Record configured (or all discovered) topics to a rosbag2 MCAP bag."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('auv_dive_recorder', **kwargs)
+        self.add_on_set_parameters_callback(self._validate)
+        d = self.declare_parameter
+        d('output', '', _desc('bag directory to create (must not exist); empty: '
+                              'auv_dive_<YYYYmmdd_HHMMSS> in the working directory'))
+        d('topics', list(RUN_TOPICS), _desc(
+            "topics to record, relative or absolute; 'name' or 'name=pkg/msg/Type' "
+            '(type known up front: subscribed before any publisher exists)'))
+        d('all_topics', False, _desc('record every topic discovered on the graph'))
+        d('exclude', Parameter.Type.STRING_ARRAY, _desc(
+            'fully qualified topics never recorded (default: none)'))
+        d('compression', 'zstd', _desc("MCAP chunk compression: 'zstd', 'lz4' or 'none'"))
+        d('chunk_size', 1048576, _desc('chunk size limit before compression, bytes',
+                                       integer_range=[IntegerRange(from_value=1024,
+                                                                   to_value=2**31 - 1)]))
+        d('max_chunk_interval', 0.5, _desc(
+            'longest time a received message stays in memory before it is written and '
+            'flushed, s (bounds the loss on SIGKILL)',
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
+        d('fsync', False, _desc('fsync at every flush (power-loss safe, slower)'))
+        d('queue_depth', 1000, _desc('subscription history depth (keep last), messages',
+                                     integer_range=[IntegerRange(from_value=1,
+                                                                 to_value=100000)]))
+        d('drain_limit', 200, _desc(
+            'messages taken from one reader per callback before serving the others',
+            integer_range=[IntegerRange(from_value=0, to_value=100000)]))
+        d('discovery_period', 0.5, _desc(
+            'graph polling period for untyped/all topics and QoS changes, s',
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
+        d('controller_params_file', '', _desc('controller parameter YAML to embed'))
+        d('vehicle_params_file', '', _desc('vehicle parameter YAML to embed'))
+        d('scenario_file', '', _desc('scenario file to embed'))
+        d('scenario', '', _desc('scenario name/description to embed'))
+        d('extra_files', Parameter.Type.STRING_ARRAY, _desc(
+            "more files to embed, 'key=path' (default: none)"))
+        self.exclude = set(self._strings('exclude'))
+        self.all_topics = bool(self.get_parameter('all_topics').value)
+        self.queue_depth = int(self.get_parameter('queue_depth').value)
+        self.drain_limit = int(self.get_parameter('drain_limit').value)
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+
+        files = {'controller_params': self.get_parameter('controller_params_file').value,
+                 'vehicle_params': self.get_parameter('vehicle_params_file').value,
+                 'scenario_file': self.get_parameter('scenario_file').value}
+        for entry in self._strings('extra_files'):
+            key, sep, path = entry.partition('=')
+            if not sep or not key or not path:
+                msg = f"extra_files entries must be 'key=path', got {entry!r}"
+                raise BagError(msg)
+            files[key] = path
+        values = {'scenario': self.get_parameter('scenario').value,
+                  'recorder_node': self.get_fully_qualified_name()}
+        config = run_config(files, values)
+        attachments = {Path(p).name: ('application/yaml', config[k].encode())
+                       for k, p in files.items() if p}
+        output = self.get_parameter('output').value or \
+            f'auv_dive_{datetime.now().strftime("%Y%m%d_%H%M%S")}'
+        self.writer = BagWriter(output, compression=self.get_parameter('compression').value,
+                                chunk_size=int(self.get_parameter('chunk_size').value),
+                                chunk_interval=float(
+                                    self.get_parameter('max_chunk_interval').value),
+                                run_config=config, attachments=attachments,
+                                fsync=bool(self.get_parameter('fsync').value))
+        self._subs: dict[str, tuple[Any, str, ReliabilityPolicy, DurabilityPolicy]] = {}
+        self._channels: dict[str, int] = {}
+        self._wanted: dict[str, str | None] = {}
+        for entry in self.get_parameter('topics').value:
+            name, _, msgtype = entry.partition('=')
+            name = name.strip()
+            if not name:
+                continue
+            topic = self.resolve_topic_name(name)
+            self._wanted[topic] = msgtype.strip() or RUN_TOPICS.get(name.lstrip('/'))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        for topic, msgtype in self._wanted.items():
+            if msgtype and topic not in self.exclude:
+                self._subscribe(topic, msgtype)
+        self._discover()
+        self.create_timer(float(self.get_parameter('discovery_period').value),
+                          self._discover, clock=steady)
+        self.create_timer(min(0.1, self.writer.chunk_interval / 2), self.writer.flush_if_due,
+                          clock=steady)
+        self.get_logger().info(
+            f'recording {len(self._subs)} topic(s){" + all discovered" if self.all_topics else ""}'
+            f' to {self.writer.path} ({self.writer.compression}, flush <= '
+            f'{self.writer.chunk_interval:g} s)')
+
+    def _strings(self, name: str) -> list[str]:
+        try:
+            return [s for s in self.get_parameter(name).value if s]
+        except ParameterUninitializedException:
+            return []
+
+    def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == 'compression' and p.value not in COMPRESSIONS:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'compression must be one of {COMPRESSIONS}, got {p.value!r}')
+            if p.name in ('topics', 'exclude', 'extra_files') and p.value is not None:
+                bad = [v for v in p.value if not isinstance(v, str)]
+                if bad:
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} must be strings')
+        return SetParametersResult(successful=True)
+
+    # -- subscriptions ------------------------------------------------------------------
+    def _qos_for(self, topic: str) -> tuple[QoSProfile, list[dict[str, Any]]]:
+        infos = self.get_publishers_info_by_topic(topic)
+        offered = [qos_to_dict(i.qos_profile) for i in infos]
+        reliability = ReliabilityPolicy.RELIABLE
+        if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+            reliability = ReliabilityPolicy.BEST_EFFORT
+        durability = DurabilityPolicy.VOLATILE
+        if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                         for i in infos):
+            durability = DurabilityPolicy.TRANSIENT_LOCAL
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.queue_depth,
+                         reliability=reliability, durability=durability)
+        return qos, offered
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        qos, offered = self._qos_for(topic)
+        old = self._subs.pop(topic, None)
+        if old is not None:
+            self.destroy_subscription(old[0])
+        holder: list[Any] = []
+        sub = self.create_subscription(message_class(msgtype), topic,
+                                       self._callback(topic, msgtype, holder), qos, raw=True)
+        holder.append(sub)
+        self._subs[topic] = (sub, msgtype, qos.reliability, qos.durability)
+        if topic in self.writer.topics and offered:
+            self.writer.set_qos(topic, offered)
+
+    def _callback(self, topic: str, msgtype: str, holder: list[Any]
+                  ) -> Callable[[bytes, Any], None]:
+        writer = self.writer
+        channels = self._channels
+        clock = self.get_clock()
+        sim = self._sim_time
+        wall = time.time_ns
+        msg_class = message_class(msgtype)
+        drain = self.drain_limit
+
+        def on_message(data: bytes, info: Any) -> None:
+            cid = channels.get(topic)
+            if cid is None:
+                _, offered = self._qos_for(topic)
+                cid = channels[topic] = writer.add_topic(topic, msgtype, offered)
+            stamp = clock.now().nanoseconds if sim else wall()
+            writer.write(cid, stamp, data, info['source_timestamp'])
+            # Drain what else is queued on this reader now: one executor cycle per burst
+            # instead of per message (the executor's per-message cost limits throughput).
+            handle = holder[0].handle
+            for _ in range(drain):
+                with handle:
+                    got = handle.take_message(msg_class, True)
+                if got is None:
+                    break
+                stamp = clock.now().nanoseconds if sim else wall()
+                writer.write(cid, stamp, got[0], got[1]['source_timestamp'])
+        return on_message
+
+    def _discover(self) -> None:
+        graph = dict(self.get_topic_names_and_types())
+        for topic, types in graph.items():
+            if topic in self.exclude or not types:
+                continue
+            if topic not in self._subs:
+                if self.all_topics or (topic in self._wanted and not self._wanted[topic]):
+                    self._subscribe(topic, types[0])
+                continue
+            _, msgtype, reliability, durability = self._subs[topic]
+            qos, offered = self._qos_for(topic)
+            if topic in self.writer.topics and offered:
+                self.writer.set_qos(topic, offered)
+            if qos.reliability != reliability or (
+                    qos.durability != durability and offered):
+                self.get_logger().info(f'{topic}: publishers offer {qos.reliability.name}/'
+                                       f'{qos.durability.name}, resubscribing')
+                self._subscribe(topic, msgtype)
+
+    def close(self) -> None:
+        """Close the bag (summary, footer, metadata.yaml) and log what it holds."""
+        self.writer.close()
+        counts = ', '.join(f'{t.name}: {t.count}' for t in self.writer.topics.values())
+        print(f'[auv_dive_recorder] bag {self.writer.path} closed: '
+              f'{self.writer.message_count} messages ({counts})', file=sys.stderr, flush=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until SIGINT/SIGTERM; return 0, or 2 on a start-up error."""
+    rclpy.init(args=args)
+    try:
+        node = Recorder()
+    except (BagError, rclpy.exceptions.InvalidParameterValueException,
+            rclpy.exceptions.InvalidParameterTypeException) as exc:
+        print(f'[auv_dive_recorder] error: {exc}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    # SingleThreadedExecutor: this Jazzy wheel's EventsExecutor cannot pass MessageInfo
+    # (SystemError) and spins at 100 % CPU without delivering once a timer exists.
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

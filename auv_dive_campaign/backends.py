@@ -1,0 +1,187 @@
+"""
+Execution backends: a local process pool, or Dask distributed for clusters.
+
+A backend runs ``fn(batch)`` jobs somewhere and hands back futures. The runner needs
+only ``n_workers``, ``submit(fn, arg)``, ``wait_first(futures)``, ``is_crash(exc)``,
+``recover()`` and ``close()``. Results depend only on each run's task (its seed), never
+on the backend, the worker or the order of completion.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import multiprocessing
+import os
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Callable, Sequence
+
+from .errors import CampaignConfigError
+
+
+def _worker_init() -> None:
+    # One BLAS thread per worker: the runs are small and the pool already uses every core.
+    for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+        os.environ.setdefault(var, '1')
+
+
+class InlineBackend:
+    """Run every job in the calling process, one after another (debugging, tiny campaigns)."""
+
+    n_workers = 1
+
+    def submit(self, fn: Callable[..., Any], arg: Any) -> cf.Future:
+        """Run the job now; return a finished future."""
+        fut: cf.Future = cf.Future()
+        try:
+            fut.set_result(fn(arg))
+        except Exception as exc:  # noqa: BLE001 - delivered through the future
+            fut.set_exception(exc)
+        return fut
+
+    def wait_first(self, futures: Sequence[cf.Future]) -> list[cf.Future]:
+        """Every job is already done."""
+        return list(futures)
+
+    @staticmethod
+    def is_crash(exc: BaseException) -> bool:
+        """No worker to lose."""
+        return False
+
+    def recover(self) -> None:
+        """Nothing to recover."""
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+class LocalBackend:
+    """
+    ``ProcessPoolExecutor`` on this machine; default one worker per core.
+
+    ``start_method`` is the multiprocessing start method ('spawn' by default: safe with
+    threads in the parent and portable; the child keeps the parent's environment).
+    """
+
+    def __init__(self, workers: int | None = None, start_method: str = 'spawn') -> None:
+        if workers is not None and workers <= 0:
+            msg = f'workers must be > 0, got {workers}'
+            raise CampaignConfigError(msg)
+        self.n_workers = workers or os.cpu_count() or 1
+        self._ctx = multiprocessing.get_context(start_method)
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(max_workers=self.n_workers, mp_context=self._ctx,
+                                      initializer=_worker_init)
+
+    def submit(self, fn: Callable[..., Any], arg: Any) -> cf.Future:
+        """Submit one job."""
+        return self._pool.submit(fn, arg)
+
+    def wait_first(self, futures: Sequence[cf.Future]) -> list[cf.Future]:
+        """Block until at least one future is done; return the done ones."""
+        done, _ = cf.wait(futures, return_when=cf.FIRST_COMPLETED)
+        return list(done)
+
+    @staticmethod
+    def is_crash(exc: BaseException) -> bool:
+        """Tell whether a worker process died (the job may be retried)."""
+        return isinstance(exc, BrokenProcessPool)
+
+    def recover(self) -> None:
+        """Replace a broken pool with a fresh one (no-op while the pool is healthy)."""
+        if getattr(self._pool, '_broken', False):
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new_pool()
+
+    def close(self) -> None:
+        """Shut the pool down."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> LocalBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class DaskBackend:
+    """
+    Dask distributed: a scheduler address (real cluster) or a `LocalCluster`.
+
+    With ``scheduler`` (e.g. ``tcp://10.0.0.5:8786``) jobs go to that cluster, whose
+    workers must have ``auv_dive`` installed. Without it a ``LocalCluster`` of
+    ``workers`` single-threaded workers is started (``processes=False`` uses threads in
+    this process: cheap to start, fine for tests).
+    """
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None,
+                 processes: bool = True) -> None:
+        from distributed import Client, LocalCluster
+        if workers is not None and workers <= 0:
+            msg = f'workers must be > 0, got {workers}'
+            raise CampaignConfigError(msg)
+        self._cluster = None
+        if scheduler:
+            self.client = Client(scheduler)
+        else:
+            self._cluster = LocalCluster(
+                n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                processes=processes, dashboard_address=':0', silence_logs=logging.WARNING)
+            self.client = Client(self._cluster)
+        if workers and scheduler is None:
+            self.client.wait_for_workers(workers)
+
+    @property
+    def n_workers(self) -> int:
+        """Total worker threads on the cluster (at least 1)."""
+        info = self.client.scheduler_info().get('workers', {})
+        return max(1, sum(int(w.get('nthreads', 1)) for w in info.values()))
+
+    def submit(self, fn: Callable[..., Any], arg: Any) -> Any:
+        """Submit one job (never cached by key: ``pure=False``)."""
+        return self.client.submit(fn, arg, pure=False)
+
+    def wait_first(self, futures: Sequence[Any]) -> list[Any]:
+        """Block until at least one future is done; return the done ones."""
+        from distributed import wait
+        done, _ = wait(list(futures), return_when='FIRST_COMPLETED')
+        return list(done)
+
+    @staticmethod
+    def is_crash(exc: BaseException) -> bool:
+        """Tell whether workers died running the job (Dask already retried it)."""
+        from distributed import KilledWorker
+        from distributed.comm import CommClosedError
+        return isinstance(exc, (KilledWorker, CommClosedError))
+
+    def recover(self) -> None:
+        """Nothing to do: Dask's nannies restart dead workers."""
+
+    def close(self) -> None:
+        """Close the client (and the local cluster if this backend started it)."""
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def __enter__(self) -> DaskBackend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_backend(name: str = 'local', *, workers: int | None = None,
+                 scheduler: str | None = None, processes: bool = True) -> Any:
+    """Return a backend by name: 'local', 'dask' or 'inline'."""
+    if name == 'inline':
+        return InlineBackend()
+    if name == 'local':
+        if scheduler:
+            msg = '--scheduler needs --backend dask'
+            raise CampaignConfigError(msg)
+        return LocalBackend(workers)
+    if name == 'dask':
+        return DaskBackend(scheduler, workers, processes)
+    msg = f'backend must be local, dask or inline, got {name!r}'
+    raise CampaignConfigError(msg)

@@ -1,0 +1,285 @@
+"""Messages <-> core values at the ROS edge (ENU/FLU on the wire, NED/FRD in the core).
+
+* ``nav_msgs/Odometry``: pose in ``odom`` (ENU) or ``odom_ned`` (NED); twist in
+  ``base_link`` (FLU) or ``base_link_frd`` (FRD), body velocity over ground, so the depth
+  rate (with the exogenous disturbance) is the third NED component of ``R twist.linear``.
+* ``std_msgs/Float64MultiArray`` with labels: ``layout.dim[0].label`` holds the
+  comma-separated names, ``size`` their number.
+* ``geometry_msgs/WrenchStamped`` pitch torque: ``base_link`` (FLU, torque.y = -tau) or
+  ``base_link_frd`` (FRD, torque.y = tau); tau in N m, positive nose up.
+* ``sensor_msgs/JointState`` fins: ``stern_plane`` / ``rudder`` positions in rad.
+* Stamps: ``builtin_interfaces/Time`` <-> float seconds through an integer nanosecond
+  count, so a time that is a whole number of nanoseconds survives the round trip exactly.
+
+The core types (``Measurement``, ``VehicleState``) are read by attribute, so this module
+does not import the cores; ``odometry_to_state_fields`` returns the fields and the caller
+builds its own value type.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable, Mapping, NamedTuple, Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from auv_dive_interfaces import frames
+from auv_dive_interfaces import topics
+
+__all__ = [
+    'ConversionError', 'StateFields', 'seconds_to_stamp', 'stamp_to_seconds',
+    'stamp_to_nanoseconds', 'state_to_odometry', 'odometry_to_state_fields',
+    'labelled_array', 'labelled_array_to_dict', 'labelled_array_names',
+    'pitch_torque_to_wrench', 'wrench_to_pitch_torque', 'fins_to_joint_state',
+    'joint_state_to_fins', 'diagnostic_array', 'diagnostic_status',
+]
+
+_NS = 1_000_000_000
+
+
+class ConversionError(ValueError):
+    """A message that cannot be turned into core values (bad frame, NaN, missing label)."""
+
+
+class StateFields(NamedTuple):
+    """Vehicle state read from an Odometry message, in the core's NED/FRD convention.
+
+    ``t`` s; ``eta`` (6,) [x, y, z, phi, theta, psi] m and rad (NED, ZYX Euler); ``nu``
+    (6,) [u, v, w, p, q, r] m/s and rad/s (FRD, over ground); ``z_dot`` depth rate, m/s.
+    """
+
+    t: float
+    eta: np.ndarray
+    nu: np.ndarray
+    z_dot: float
+
+
+# --- time -------------------------------------------------------------------------------
+
+def seconds_to_stamp(t: float) -> Time:
+    """Float seconds -> builtin_interfaces/Time, rounded to the nearest nanosecond."""
+    if not math.isfinite(t) or t < 0.0:
+        msg = f'stamp time must be finite and >= 0 s, got {t}'
+        raise ConversionError(msg)
+    ns = round(t * 1e9)
+    return Time(sec=ns // _NS, nanosec=ns % _NS)
+
+
+def stamp_to_nanoseconds(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+def stamp_to_seconds(stamp: Time) -> float:
+    """builtin_interfaces/Time -> float seconds (one correctly rounded division)."""
+    return stamp_to_nanoseconds(stamp) / 1e9
+
+
+# --- odometry ---------------------------------------------------------------------------
+
+def state_to_odometry(t: float, eta: Sequence[float], nu: Sequence[float], z_dot: float,
+                      ned: bool = False) -> Odometry:
+    """Core state -> nav_msgs/Odometry (ENU/FLU by default, NED/FRD with ``ned=True``).
+
+    The twist is the body velocity over ground: the horizontal NED rates come from
+    ``R nu``, the vertical one is the measured ``z_dot`` (m/s, with the exogenous
+    disturbance), rotated back into the body frame.
+    """
+    eta = np.asarray(eta, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    phi, theta, psi = float(eta[3]), float(eta[4]), float(eta[5])
+    rot = frames.euler_to_rotation(phi, theta, psi)
+    v = np.asarray(nu[:3], dtype=float)
+    rate_ned = rot @ v
+    if rate_ned[2] != z_dot:
+        rate_ned[2] = z_dot
+        v = rot.T @ rate_ned
+    w = np.asarray(nu[3:6], dtype=float)
+    msg = Odometry()
+    msg.header.stamp = seconds_to_stamp(t)
+    if ned:
+        msg.header.frame_id = topics.FRAME_ODOM_NED
+        msg.child_frame_id = topics.FRAME_BASE_LINK_FRD
+        pos = eta[:3]
+        quat = frames.euler_to_quaternion(phi, theta, psi)
+    else:
+        msg.header.frame_id = topics.FRAME_ODOM
+        msg.child_frame_id = topics.FRAME_BASE_LINK
+        pos = frames.ned_to_enu(eta[:3])
+        quat = frames.euler_to_quaternion(*frames.euler_ned_frd_to_enu_flu(phi, theta, psi))
+        v = frames.frd_to_flu(v)
+        w = frames.frd_to_flu(w)
+    p = msg.pose.pose.position
+    p.x, p.y, p.z = (float(c) for c in pos)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = (float(c) for c in quat)
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    lin.x, lin.y, lin.z = (float(c) for c in v)
+    ang.x, ang.y, ang.z = (float(c) for c in w)
+    return msg
+
+
+def odometry_to_state_fields(msg: Odometry) -> StateFields:
+    """nav_msgs/Odometry (ENU/FLU or NED/FRD by its frame ids) -> core state fields.
+
+    Raises ConversionError on an unknown frame id or a non-finite value (the controller
+    turns that into its safe state).
+    """
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    values = (p.x, p.y, p.z, o.x, o.y, o.z, o.w, lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+    if not all(math.isfinite(c) for c in values):
+        text = f'odometry contains NaN or Inf: pose {(p.x, p.y, p.z)}, orientation ' \
+               f'{(o.x, o.y, o.z, o.w)}, twist {(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)}'
+        raise ConversionError(text)
+    pos = np.array([p.x, p.y, p.z])
+    quat = np.array([o.x, o.y, o.z, o.w])
+    v = np.array([lin.x, lin.y, lin.z])
+    w = np.array([ang.x, ang.y, ang.z])
+    try:
+        if msg.header.frame_id in (topics.FRAME_ODOM, ''):
+            pos = frames.enu_to_ned(pos)
+            att = frames.euler_enu_flu_to_ned_frd(*frames.quaternion_to_euler(quat))
+        elif msg.header.frame_id == topics.FRAME_ODOM_NED:
+            att = frames.quaternion_to_euler(quat)
+        else:
+            text = (f'odometry header.frame_id must be {topics.FRAME_ODOM!r} or '
+                    f'{topics.FRAME_ODOM_NED!r}, got {msg.header.frame_id!r}')
+            raise ConversionError(text)
+    except ValueError as exc:
+        raise ConversionError(str(exc)) from exc
+    if msg.child_frame_id in (topics.FRAME_BASE_LINK, ''):
+        v, w = frames.flu_to_frd(v), frames.flu_to_frd(w)
+    elif msg.child_frame_id != topics.FRAME_BASE_LINK_FRD:
+        text = (f'odometry child_frame_id must be {topics.FRAME_BASE_LINK!r} or '
+                f'{topics.FRAME_BASE_LINK_FRD!r}, got {msg.child_frame_id!r}')
+        raise ConversionError(text)
+    eta = np.array([pos[0], pos[1], pos[2], att[0], att[1], att[2]])
+    rot = frames.euler_to_rotation(*att)
+    z_dot = float(rot[2] @ v)
+    return StateFields(stamp_to_seconds(msg.header.stamp), eta, np.concatenate([v, w]), z_dot)
+
+
+# --- labelled arrays --------------------------------------------------------------------
+
+def labelled_array(names: Sequence[str], values: Iterable[float]) -> Float64MultiArray:
+    """Names and values -> Float64MultiArray; ``layout.dim[0].label`` = 'a,b,c'."""
+    data = [float(v) for v in values]
+    if len(data) != len(names):
+        msg = f'{len(names)} labels for {len(data)} values: {list(names)}'
+        raise ConversionError(msg)
+    out = Float64MultiArray()
+    out.layout.dim = [MultiArrayDimension(label=','.join(names), size=len(data),
+                                          stride=len(data))]
+    out.data = data
+    return out
+
+
+def labelled_array_names(msg: Float64MultiArray) -> tuple[str, ...]:
+    """The labels of a labelled Float64MultiArray (empty if it has none)."""
+    if not msg.layout.dim or not msg.layout.dim[0].label:
+        return ()
+    return tuple(msg.layout.dim[0].label.split(','))
+
+
+def labelled_array_to_dict(msg: Float64MultiArray) -> dict[str, float]:
+    """Labelled Float64MultiArray -> {name: value}; ConversionError if sizes disagree."""
+    names = labelled_array_names(msg)
+    if len(names) != len(msg.data):
+        text = f'array has {len(msg.data)} values but {len(names)} labels {names}'
+        raise ConversionError(text)
+    return {n: float(v) for n, v in zip(names, msg.data)}
+
+
+# --- pitch torque -----------------------------------------------------------------------
+
+def pitch_torque_to_wrench(tau: float, t: float,
+                           frame_id: str = topics.FRAME_BASE_LINK) -> WrenchStamped:
+    """Pitch torque tau (N m, FRD, + nose up) -> WrenchStamped in FLU or FRD body frame."""
+    msg = WrenchStamped()
+    msg.header.stamp = seconds_to_stamp(t)
+    msg.header.frame_id = frame_id
+    if frame_id == topics.FRAME_BASE_LINK:
+        msg.wrench.torque.y = -float(tau)
+    elif frame_id == topics.FRAME_BASE_LINK_FRD:
+        msg.wrench.torque.y = float(tau)
+    else:
+        text = (f'pitch torque frame_id must be {topics.FRAME_BASE_LINK!r} or '
+                f'{topics.FRAME_BASE_LINK_FRD!r}, got {frame_id!r}')
+        raise ConversionError(text)
+    return msg
+
+
+def wrench_to_pitch_torque(msg: WrenchStamped) -> float:
+    """WrenchStamped (frame base_link FLU or base_link_frd FRD) -> tau, N m (FRD, + nose up).
+
+    An empty frame id is read as base_link (REP 103). ConversionError on any other frame
+    or a non-finite torque.
+    """
+    ty = float(msg.wrench.torque.y)
+    if not math.isfinite(ty):
+        text = f'pitch torque must be finite, got torque.y = {ty}'
+        raise ConversionError(text)
+    if msg.header.frame_id in (topics.FRAME_BASE_LINK, ''):
+        return -ty
+    if msg.header.frame_id == topics.FRAME_BASE_LINK_FRD:
+        return ty
+    text = (f'pitch torque frame_id must be {topics.FRAME_BASE_LINK!r} or '
+            f'{topics.FRAME_BASE_LINK_FRD!r}, got {msg.header.frame_id!r}')
+    raise ConversionError(text)
+
+
+# --- fins -------------------------------------------------------------------------------
+
+def fins_to_joint_state(t: float, stern_plane: float | None,
+                        rudder: float | None = None) -> JointState:
+    """Fin angles (rad) -> JointState with the joints given (None = not commanded)."""
+    msg = JointState()
+    msg.header.stamp = seconds_to_stamp(t)
+    msg.header.frame_id = topics.FRAME_BASE_LINK_FRD
+    for name, val in ((topics.JOINT_STERN_PLANE, stern_plane), (topics.JOINT_RUDDER, rudder)):
+        if val is not None:
+            msg.name.append(name)
+            msg.position.append(float(val))
+    return msg
+
+
+def joint_state_to_fins(msg: JointState) -> tuple[float | None, float | None]:
+    """JointState -> (stern_plane, rudder) in rad; None for a joint not in the message.
+
+    ConversionError if positions and names disagree in length or a value is not finite.
+    """
+    if len(msg.position) != len(msg.name):
+        text = f'JointState has {len(msg.name)} names but {len(msg.position)} positions'
+        raise ConversionError(text)
+    found: dict[str, float] = {}
+    for name, val in zip(msg.name, msg.position):
+        if not math.isfinite(val):
+            text = f'fin {name!r} angle must be finite, got {val}'
+            raise ConversionError(text)
+        found[name] = float(val)
+    return found.get(topics.JOINT_STERN_PLANE), found.get(topics.JOINT_RUDDER)
+
+
+# --- diagnostics ------------------------------------------------------------------------
+
+def diagnostic_status(name: str, hardware_id: str, level: int | bytes, message: str,
+                      values: Mapping[str, object] | None = None) -> DiagnosticStatus:
+    """One DiagnosticStatus; level 0 OK, 1 WARN, 2 ERROR, 3 STALE (int or the msg constant)."""
+    st = DiagnosticStatus(name=name, hardware_id=hardware_id, message=message)
+    st.level = level if isinstance(level, bytes) else bytes([level])
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()]
+    return st
+
+
+def diagnostic_array(t: float, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
+    """DiagnosticArray stamped t (s)."""
+    msg = DiagnosticArray()
+    msg.header.stamp = seconds_to_stamp(t)
+    msg.status = list(statuses)
+    return msg

@@ -1,0 +1,43 @@
+"""QoS profiles of the auv_dive topics (doc/design.md), one line each saying why.
+
+All streams are reliable: the lockstep loop and the recorder need every sample, and a
+lost sample would make a bag disagree with the run. Keep-last keeps memory bounded.
+"""
+from __future__ import annotations
+
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+__all__ = ['STATE', 'COMMAND', 'CLOCK', 'INTERNALS', 'DIAGNOSTICS', 'REFERENCE', 'for_topic']
+
+# Vehicle state (odom, odom_ned, diving_state, fins, sim/truth): the loop steps on every one.
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Commands (cmd/*): a lost command is a missed control period; lockstep waits for it.
+COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+# /clock: reliable depth 10 like rclpy's own clock subscription, so sim time never skips.
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Internals: one per step, bursty when faster than real time; deeper so the recorder keeps up.
+INTERNALS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+# Diagnostics: reliable like the diagnostic_aggregator expects; low rate.
+DIAGNOSTICS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+# Depth set-point: reliable so a single set-point published once is not lost.
+REFERENCE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def for_topic(topic: str) -> QoSProfile:
+    """Return the profile of a relative topic name of the contract (STATE if unknown)."""
+    from auv_dive_interfaces import topics as t
+    return {
+        t.CLOCK: CLOCK, t.CMD_PITCH_TORQUE: COMMAND, t.CMD_FINS: COMMAND,
+        t.CMD_SPEED: COMMAND, t.REFERENCE_DEPTH: REFERENCE,
+        t.CONTROLLER_INTERNALS: INTERNALS, t.DIAGNOSTICS: DIAGNOSTICS,
+    }.get(topic.lstrip('/'), STATE)

@@ -1,0 +1,8 @@
+"""Errors raised by the simulator core."""
+from __future__ import annotations
+
+__all__ = ['ConfigError']
+
+
+class ConfigError(ValueError):
+    """A configuration file or value is invalid; the message names the key (and the file)."""
