@@ -22,7 +22,7 @@ SEPARATOR = '=' * 80 + '\n'
 
 @lru_cache(maxsize=1)
 def typestore() -> Typestore:
-    """Return the process-wide type store (ROS 2 Jazzy + types added later)."""
+    """Return the process-wide store of message types (ROS 2 Jazzy + added ones)."""
     return get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -59,6 +59,7 @@ def ensure_type(msgtype: str) -> None:
     _register_from_share(msgtype)
 
 
+@lru_cache(maxsize=None)
 def msgdef(msgtype: str) -> tuple[str, str]:
     """Return (ros2msg definition text with dependencies, RIHS01 hash) of ``msgtype``."""
     ensure_type(msgtype)

@@ -35,7 +35,7 @@ def _desc(text: str, **kw: Any) -> ParameterDescriptor:
 
 
 def _qos(profiles: list[dict[str, Any]], depth: int) -> QoSProfile:
-    """Publisher QoS from the recorded offered profiles (best effort if any was)."""
+    """Return publisher QoS from the recorded offered profiles (best effort if any was)."""
     reliability = ReliabilityPolicy.RELIABLE
     if any(p.get('reliability') == 'best_effort' for p in profiles):
         reliability = ReliabilityPolicy.BEST_EFFORT
@@ -161,7 +161,7 @@ class Player(Node):
                 if p.get_subscription_count() == 0]
         self.get_logger().warning(f'no subscriber after {timeout:g} s on {idle}; playing')
 
-    def _clock(self, bag_ns: int) -> None:
+    def _publish_clock(self, bag_ns: int) -> None:
         self.clock_pub.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000,
                                                 nanosec=bag_ns % 1_000_000_000)))
 
@@ -179,13 +179,13 @@ class Player(Node):
                 now = time.monotonic()
                 if self.clock_pub is not None and now - last_clock >= self.clock_period:
                     bag_now = t0 + int(min(now - start, target - start) * self.rate * 1e9)
-                    self._clock(bag_now)
+                    self._publish_clock(bag_now)
                     last_clock = now
                 if now >= target:
                     break
                 time.sleep(min(target - now, self.clock_period))
             if self.clock_pub is not None:
-                self._clock(raw.log_time)
+                self._publish_clock(raw.log_time)
             self.pubs[raw.topic].publish(raw.data)
             count += 1
         self.published += count

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import struct
 import warnings
+import zlib
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -82,6 +83,49 @@ def _parse(opcode: int, body: bytes) -> Any:
     return cls.read(stream) if cls is not None else None
 
 
+_MSG_HEAD = struct.Struct('<HIQQ')
+
+
+def _chunk_records(chunk: Chunk) -> list[Any]:
+    """Decompress a chunk, check its CRC and return its records (fast message path)."""
+    if chunk.compression in ('zstd', 'lz4'):
+        data = _decompress(chunk)
+    elif not chunk.compression:
+        data = chunk.data
+    else:
+        return breakup_chunk(chunk, validate_crc=True)
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        msg = f'chunk CRC mismatch ({zlib.crc32(data)} != {chunk.uncompressed_crc})'
+        raise ValueError(msg)
+    out: list[Any] = []
+    view = memoryview(data)
+    pos, end = 0, len(data)
+    head = _RECORD_HEAD
+    mhead = _MSG_HEAD
+    while pos < end:
+        opcode, length = head.unpack_from(view, pos)
+        start = pos + 9
+        pos = start + length
+        if pos > end:
+            msg = 'record runs past the end of its chunk'
+            raise ValueError(msg)
+        if opcode == Opcode.MESSAGE:
+            cid, seq, log_time, pub_time = mhead.unpack_from(view, start)
+            out.append(Message(channel_id=cid, sequence=seq, log_time=log_time,
+                               publish_time=pub_time, data=bytes(view[start + 22:pos])))
+        elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
+            out.append(_parse(opcode, bytes(view[start:pos])))
+    return out
+
+
+def _decompress(chunk: Chunk) -> bytes:
+    if chunk.compression == 'zstd':
+        import zstandard
+        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    import lz4.frame
+    return lz4.frame.decompress(chunk.data)
+
+
 def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
     """Yield the data-section records of an MCAP file (chunks expanded) in file order.
 
@@ -116,7 +160,7 @@ def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
             try:
                 record = _parse(opcode, body)
                 if isinstance(record, Chunk):
-                    inner = breakup_chunk(record, validate_crc=True)
+                    inner = _chunk_records(record)
             except Exception as exc:  # corrupt record: keep the prefix
                 result.problem = f'corrupt record (opcode 0x{opcode:02x}) at byte {offset}: {exc}'
                 break
@@ -146,8 +190,50 @@ def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
                 result.problem = f'summary/footer is incomplete (file ends at byte {size})'
 
 
+def summary_scan(path: Path) -> ScanResult | None:
+    """Read a finished MCAP's summary (no data pass); None if it has no usable one."""
+    from mcap.reader import make_reader
+
+    size = path.stat().st_size
+    if size < 8 + 37:
+        return None
+    try:
+        with open(path, 'rb') as f:
+            f.seek(size - 8)
+            if f.read(8) != MAGIC:
+                return None
+            f.seek(0)
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            if summary is None or summary.statistics is None:
+                return None
+            res = ScanResult(schemas=dict(summary.schemas), channels=dict(summary.channels),
+                             counts=dict(summary.statistics.channel_message_counts),
+                             header=reader.get_header(), data_end=True, finished=True)
+            res.metadata = list(reader.iter_metadata())
+            if res.counts:
+                res.start = summary.statistics.message_start_time
+                res.end = summary.statistics.message_end_time
+            res.good_offset = size
+            return res
+    except Exception:  # any inconsistency: fall back to the sequential scan
+        return None
+
+
 def scan(path: Path) -> ScanResult:
-    """Scan an MCAP file: schemas, channels, per-channel counts, metadata, attachments."""
+    """Scan an MCAP file: schemas, channels, per-channel counts, metadata, attachments.
+
+    A finished file is described from its summary section; an unfinished or damaged one
+    is read record by record up to the first incomplete record.
+    """
+    fast = summary_scan(path)
+    if fast is not None:
+        return fast
+    return full_scan(path)
+
+
+def full_scan(path: Path) -> ScanResult:
+    """Scan every record of the data section (see :func:`scan`)."""
     res = ScanResult()
     start, end = 2**63 - 1, 0
     counts = res.counts
@@ -319,6 +405,11 @@ class Bag:
                 if wanted is None or topic in wanted:
                     yield RawMessage(topic, msgtype, rec.log_time, rec.publish_time,
                                      rec.data, rec.sequence)
+        if result.problem and not self.truncated:  # damage the summary did not show
+            self.truncated = True
+            self.problem = result.problem
+            warnings.warn(f'bag {str(self.path)!r} is damaged: {result.problem}; '
+                          f'stopped reading there', stacklevel=2)
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[RawMessage, Any]]:
         """Yield (raw, decoded message) pairs; types come from the bag's own schemas."""

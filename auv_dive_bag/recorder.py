@@ -3,10 +3,10 @@
 Subscriptions are raw (serialized CDR, never deserialized) with the publishers' offered
 reliability/durability (best effort if any publisher is best effort, transient local if
 all are) and a deep reader queue; offered QoS profiles go into the channel metadata and
-metadata.yaml. Log time = receive time on the node's clock (system time, or sim time with
-``use_sim_time``); publish time = the DDS source timestamp. Chunks are written and flushed
-at least every ``max_chunk_interval`` s, which bounds the loss after a SIGKILL
-(``bag recover PATH`` rebuilds the bag). SIGINT/SIGTERM close the bag cleanly.
+metadata.yaml. Log time = receive time: the DDS reception timestamp (system clock), or
+the node's clock with ``use_sim_time``; publish time = the DDS source timestamp. Chunks
+are written and flushed at least every ``max_chunk_interval`` s, which bounds the loss
+after a SIGKILL (``bag recover PATH`` rebuilds the bag). SIGINT/SIGTERM close the bag cleanly.
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from auv_dive_interfaces.topics import ALL_TOPICS as RUN_TOPICS
 
 from .errors import BagError
-from .msgdefs import message_class
+from .msgdefs import message_class, msgdef
 from .writer import BagWriter, qos_dict, run_config
 
 COMPRESSIONS = ('zstd', 'lz4', 'none')
@@ -132,6 +132,7 @@ class Recorder(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         for topic, msgtype in self._wanted.items():
             if msgtype and topic not in self.exclude:
+                msgdef(msgtype)  # build the type store now, not at the first message
                 self._subscribe(topic, msgtype)
         self._discover()
         self.create_timer(float(self.get_parameter('discovery_period').value),
@@ -205,7 +206,8 @@ class Recorder(Node):
             if cid is None:
                 _, offered = self._qos_for(topic)
                 cid = channels[topic] = writer.add_topic(topic, msgtype, offered)
-            stamp = clock.now().nanoseconds if sim else wall()
+            # receive time: the DDS reception stamp (no executor latency) unless sim time
+            stamp = clock.now().nanoseconds if sim else (info['received_timestamp'] or wall())
             writer.write(cid, stamp, data, info['source_timestamp'])
             # Drain what else is queued on this reader now: one executor cycle per burst
             # instead of per message (the executor's per-message cost limits throughput).
@@ -215,8 +217,9 @@ class Recorder(Node):
                     got = handle.take_message(msg_class, True)
                 if got is None:
                     break
-                stamp = clock.now().nanoseconds if sim else wall()
-                writer.write(cid, stamp, got[0], got[1]['source_timestamp'])
+                info = got[1]
+                stamp = clock.now().nanoseconds if sim else (info['received_timestamp'] or wall())
+                writer.write(cid, stamp, got[0], info['source_timestamp'])
         return on_message
 
     def _discover(self) -> None:

@@ -1,4 +1,5 @@
-"""Adaptive NN backstepping diving laws: ``paper`` (corrected (3.4)-(3.17)) and ``robust``.
+"""
+Adaptive NN backstepping diving laws: ``paper`` (corrected (3.4)-(3.17)) and ``robust``.
 
 Both variants are one class, :class:`AdaptiveBackstepping`; the variant is a set of
 parameter values (see ``params.py``), so the paper's behaviour is reachable from the
@@ -34,7 +35,7 @@ from auv_dive_control.reference import Reference
 from auv_dive_control.state import VehicleState
 
 __all__ = ['AdaptiveBackstepping', 'BacksteppingKinematics', 'ADAPTIVE_INTERNALS',
-           'TRACKED_WEIGHTS']
+           'TRACKED_WEIGHTS', 'check_finite']
 
 # Weights reported in the internals (the paper's Fig. 4): those of the basis entries
 # that carry the planar pitch dynamics.
@@ -53,8 +54,25 @@ def _clip(x: float, lim: float) -> float:
     return lim if x > lim else (-lim if x < -lim else x)
 
 
+def check_finite(state: VehicleState, ref: Reference, dt: float) -> None:
+    """Raise ValueError naming the first non-finite input (before any state changes)."""
+    eta, nu = state.eta, state.nu
+    if math.isfinite(sum(eta.tolist()) + sum(nu.tolist()) + state.z_dot + ref.z_d
+                     + ref.z_d_dot + ref.z_d_ddot + dt) and dt > 0.0:
+        return
+    fields = {'eta': eta, 'nu': nu, 'z_dot': state.z_dot, 'z_d': ref.z_d,
+              'z_d_dot': ref.z_d_dot, 'z_d_ddot': ref.z_d_ddot, 'dt': dt}
+    for name, value in fields.items():
+        if not np.all(np.isfinite(value)):
+            msg = f'controller input {name} is not finite: {value}'
+            raise ValueError(msg)
+    msg = f'controller dt must be > 0 s, got {dt}'
+    raise ValueError(msg)
+
+
 class BacksteppingKinematics:
-    """Steps 1-2 shared by the backstepping laws: errors, ``theta_d``, ``q_d`` and rates.
+    """
+    Steps 1-2 shared by the backstepping laws: errors, ``theta_d``, ``q_d`` and rates.
 
     Holds the command filters, compensating signals, the ``eta''`` estimate and the
     ``z_d'''`` difference. Subclasses add the torque step (``_torque``).
@@ -154,8 +172,12 @@ class BacksteppingKinematics:
     def _kinematics(self, z: float, theta: float, q: float, z_dot: float, ref: Reference,
                     dt: float, l1: float, l2: float, dl1: float, dl2: float,
                     e_z: float, s1: float, sigma1: float) -> tuple[float, ...]:
-        """Steps 1-2. Returns (theta_d0, e_theta, v_theta, q_d0, e_q, q_c_dot, theta_c,
-        theta_c_dot, q_c)."""
+        """
+        Run steps 1-2 (errors, theta_d, q_d and their rates).
+
+        Returns ``(theta_d0, e_theta, v_theta, q_d0, e_q, q_c_dot, theta_c, theta_c_dot,
+        q_c)``.
+        """
         u0, k1, k2 = self._u0, self._k1, self._k2
         zd_dot, zd_ddot = ref.z_d_dot, ref.z_d_ddot
         theta_d0 = (-zd_dot + (k1 + l1) * e_z + l2 * s1) / u0            # (3.4)
@@ -223,7 +245,8 @@ class BacksteppingKinematics:
 
 
 class AdaptiveBackstepping(BacksteppingKinematics):
-    """Adaptive NN backstepping (3.4), (3.9), (3.15) with the corrected update laws.
+    """
+    Adaptive NN backstepping (3.4), (3.9), (3.15) with the corrected update laws.
 
     See ``doc`` of the module for the derivative schemes; parameters in ``params.py``.
     ``step`` returns the pitch torque (N m, FRD, + nose up), clipped at ``tau_max``.
@@ -284,6 +307,7 @@ class AdaptiveBackstepping(BacksteppingKinematics):
 
     def step(self, state: VehicleState, ref: Reference, dt: float) -> float:
         """Compute the pitch torque (N m) for ``state`` and advance the estimates by dt."""
+        check_finite(state, ref, dt)
         eta, nu = state.eta, state.nu
         z, roll, theta = float(eta[2]), float(eta[3]), float(eta[4])
         q = float(nu[4])
@@ -340,6 +364,7 @@ class AdaptiveBackstepping(BacksteppingKinematics):
                 n = math.sqrt(float(w @ w))
                 if n > self._w_max:
                     w *= self._w_max / n
+                    n = self._w_max
                 lm = self._l_max
                 l1, l2, l3, l4, l5 = (min(max(x, 0.0), lm) for x in (l1, l2, l3, l4, l5))
             if self._w0 != 0.0:

@@ -5,7 +5,8 @@ __all__ = ['ParameterError']
 
 
 class ParameterError(ValueError):
-    """A controller parameter (or parameter file) is missing, mistyped or out of range.
+    """
+    A controller parameter (or parameter file) is missing, mistyped or out of range.
 
     The message always names the parameter and the allowed range or values.
     """

@@ -49,13 +49,17 @@ def make_controller(params: ControllerParams | Mapping[str, Any]) -> Controller:
 
 def update_params(controller: Controller, changes: Mapping[str, Any],
                   strict_types: bool = False) -> ControllerParams:
-    """Apply a live parameter update (e.g. gains) keeping every estimate and filter.
+    """
+    Apply a live parameter update (e.g. gains) keeping every estimate and filter.
 
     ``changes`` holds only the parameters to change (dotted names). The merged set is
     validated first, so a rejected update leaves the controller untouched.
 
-    Raises:
-        ParameterError: invalid value, or a read-only parameter (``law``) changed.
+    Raises
+    ------
+    ParameterError
+        invalid value, or a read-only parameter (``law``) changed.
+
     """
     law = controller.params.law
     read_only = {s.name for s in schema(law) if s.read_only}

@@ -1,4 +1,5 @@
-"""Tracking metrics of a :class:`~auv_dive_control.runlog.RunLog` (nothing else needed).
+"""
+Tracking metrics of a :class:`~auv_dive_control.runlog.RunLog` (nothing else needed).
 
 Steady-state figures use samples with ``t >= transient`` (default: the log's
 ``meta['transient']``, 100 s in the paper scenario). A run *diverged* when any logged

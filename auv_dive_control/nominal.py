@@ -1,4 +1,5 @@
-"""Non-adaptive backstepping on the nominal pitch model (baseline law ``backstepping``).
+"""
+Non-adaptive backstepping on the nominal pitch model (baseline law ``backstepping``).
 
 Same steps 1-2 as the adaptive law (``theta_d``, ``q_d``, command filters,
 compensated errors) with ``L_hat = 0``; step 3 cancels the *assumed* pitch dynamics
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from auv_dive_control.backstepping import BacksteppingKinematics, _clip
+from auv_dive_control.backstepping import BacksteppingKinematics, _clip, check_finite
 from auv_dive_control.params import ControllerParams
 from auv_dive_control.reference import Reference
 from auv_dive_control.state import VehicleState
@@ -45,6 +46,7 @@ class NominalBackstepping(BacksteppingKinematics):
 
     def step(self, state: VehicleState, ref: Reference, dt: float) -> float:
         """Compute the pitch torque (N m) for ``state``."""
+        check_finite(state, ref, dt)
         eta, nu = state.eta, state.nu
         z, theta, q = float(eta[2]), float(eta[4]), float(nu[4])
         self._update_accel(nu, dt)

@@ -1,4 +1,5 @@
-"""Parameter schema, validation and ROS 2 params-file loading for every control law.
+"""
+Parameter schema, validation and ROS 2 params-file loading for every control law.
 
 Each law has a tuple of :class:`ParamSpec`; nested YAML groups become dotted names
 (``filter.omega_theta``), as they do for ROS parameters. :func:`validate` turns a plain
@@ -28,20 +29,34 @@ _INF = math.inf
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One controller parameter.
+    """
+    One controller parameter.
 
-    Attributes:
-        name: dotted name (ROS parameter name).
-        default: default value (a float is written ``2.0`` in YAML).
-        type: ``float``, ``int``, ``bool``, ``str`` or ``list`` (list of floats).
-        description: one line for the ROS ParameterDescriptor.
-        min: lower bound (inclusive unless ``min_exclusive``), ``-inf`` if none.
-        max: upper bound (inclusive), ``inf`` if none.
-        unit: SI unit text ('' if dimensionless).
-        min_exclusive: the bound is ``> min`` rather than ``>= min``.
-        choices: allowed values for ``str``/``int`` parameters.
-        length: required length for ``list`` parameters.
-        read_only: cannot change on a running controller (needs a restart).
+    Attributes
+    ----------
+    name
+        dotted name (ROS parameter name).
+    default
+        default value (a float is written ``2.0`` in YAML).
+    type
+        ``float``, ``int``, ``bool``, ``str`` or ``list`` (list of floats).
+    description
+        one line for the ROS ParameterDescriptor.
+    min
+        lower bound (inclusive unless ``min_exclusive``), ``-inf`` if none.
+    max
+        upper bound (inclusive), ``inf`` if none.
+    unit
+        SI unit text ('' if dimensionless).
+    min_exclusive
+        the bound is ``> min`` rather than ``>= min``.
+    choices
+        allowed values for ``str``/``int`` parameters.
+    length
+        required length for ``list`` parameters.
+    read_only
+        cannot change on a running controller (needs a restart).
+
     """
 
     name: str
@@ -117,7 +132,7 @@ _BS_COMMON = (
        math.pi / 2, True),
     _pos('q_max', 10.0, 'pitch-rate limit on q_d (robust: keeps u0 e_z from demanding '
          'more rate than the fins can make)', 'rad/s'),
-    _pos('tau_max', 1000.0, "assumed fin authority |Muu_ds| u0^2 ds_max; output clip",
+    _pos('tau_max', 1000.0, "assumed fin authority abs(Muu_ds) u0^2 ds_max; output clip",
          'N m'),
     _nonneg('accel_tau', 0.1,
             "time constant of the first-order filter on the backward-differenced nu "
@@ -307,15 +322,22 @@ def _coerce(spec: ParamSpec, value: Any, strict: bool) -> Any:
 
 
 def validate(params: Mapping[str, Any], strict_types: bool = False) -> ControllerParams:
-    """Check ``params`` against the schema of its ``law`` and return them validated.
+    """
+    Check ``params`` against the schema of its ``law`` and return them validated.
 
-    Args:
-        params: flat (dotted) or nested dict; ``law`` defaults to ``'robust'``; any other
-            missing key takes that law's default.
-        strict_types: reject an integer where a double is expected (as ROS does).
+    Parameters
+    ----------
+    params
+        flat (dotted) or nested dict; ``law`` defaults to ``'robust'``; any other
+        missing key takes that law's default.
+    strict_types
+        reject an integer where a double is expected (as ROS does).
 
-    Raises:
-        ParameterError: naming the offending parameter and its allowed range.
+    Raises
+    ------
+    ParameterError
+        naming the offending parameter and its allowed range.
+
     """
     flat = flatten(params)
     law = flat.get('law', 'robust')
@@ -349,15 +371,19 @@ def _cross_checks(law: str, v: dict[str, Any]) -> None:
 
 
 def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """Read a ROS 2 params YAML and return the node's parameters as a flat dict.
+    """
+    Read a ROS 2 params YAML and return the node's parameters as a flat dict.
 
     Entries under ``/**`` apply first, then ``node_name`` (or ``/node_name``) overrides
     them, as ``--params-file`` does. Types are checked strictly (an integer for a double
     parameter is an error, as in ROS) when the result is passed to
     ``validate(..., strict_types=True)``.
 
-    Raises:
-        ParameterError: unreadable file, invalid YAML, or no section for the node.
+    Raises
+    ------
+    ParameterError
+        unreadable file, invalid YAML, or no section for the node.
+
     """
     path = Path(path)
     try:

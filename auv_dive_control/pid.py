@@ -1,4 +1,5 @@
-"""Successive-loop PID depth autopilot (baseline law ``pid``).
+"""
+Successive-loop PID depth autopilot (baseline law ``pid``).
 
 Outer loop: depth error -> pitch command
 ``theta_d = sat(-z_d'/u0 [feedforward] + kp_z e_z + ki_z I_z + kd_z (z' - z_d'))``;
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from auv_dive_control.backstepping import check_finite
 from auv_dive_control.params import ControllerParams
 from auv_dive_control.reference import Reference
 from auv_dive_control.state import VehicleState
@@ -73,6 +75,7 @@ class PidAutopilot:
 
     def step(self, state: VehicleState, ref: Reference, dt: float) -> float:
         """Compute the pitch torque (N m) for ``state``; integrate by explicit Euler."""
+        check_finite(state, ref, dt)
         v = self._v
         z, theta, q = float(state.eta[2]), float(state.eta[4]), float(state.nu[4])
         e_z = z - ref.z_d

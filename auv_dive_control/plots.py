@@ -1,4 +1,5 @@
-"""Figures of the paper from run logs (matplotlib, Agg backend, PNG files).
+"""
+Figures of the paper from run logs (matplotlib, Agg backend, PNG files).
 
 Fig. 1 depth and trajectory, Fig. 2 tracking errors (depth, pitch, pitch rate), Fig. 3
 ``W_hat^T phi`` against the plant's true ``b^-1 f_q``, Fig. 4 weight estimates. Every

@@ -21,12 +21,18 @@ class Reference(NamedTuple):
 
 
 class SinusoidReference:
-    """The paper's trajectory (4.2): ``z_d = mean + amplitude sin(omega t)``.
+    """
+    The paper's trajectory (4.2): ``z_d = mean + amplitude sin(omega t)``.
 
-    Args:
-        mean: m (paper: 10.0).
-        amplitude: m (paper: 3.0).
-        omega: rad/s (paper: 0.2).
+    Parameters
+    ----------
+    mean
+        m (paper: 10.0).
+    amplitude
+        m (paper: 3.0).
+    omega
+        rad/s (paper: 0.2).
+
     """
 
     def __init__(self, mean: float = 10.0, amplitude: float = 3.0,
@@ -44,17 +50,22 @@ class SinusoidReference:
 
 
 class ReferencePrefilter:
-    """Third-order critically damped prefilter ``omega^3 / (s + omega)^3``.
+    """
+    Third-order critically damped prefilter ``omega^3 / (s + omega)^3``.
 
     Turns depth set-points (e.g. from the ``reference/depth`` topic) into a smooth
     ``(z_d, z_d', z_d'')``. The state is propagated exactly (zero-order hold on the
     set-point over each step), so the result does not depend on how ``dt`` is split
     into steps of equal size.
 
-    Args:
-        omega: filter bandwidth, rad/s (> 0). A step of height h gives a peak rate of
-            about 0.27 h omega.
-        z0: initial depth, m (the filter starts at rest there).
+    Parameters
+    ----------
+    omega
+        filter bandwidth, rad/s (> 0). A step of height h gives a peak rate of
+        about 0.27 h omega.
+    z0
+        initial depth, m (the filter starts at rest there).
+
     """
 
     def __init__(self, omega: float = 0.1, z0: float = 0.0) -> None:

@@ -1,4 +1,5 @@
-"""The run log: one row per control instant, shared by the headless runner and bag reports.
+"""
+The run log: one row per control instant, shared by the headless runner and bag reports.
 
 Columns (all float arrays of equal length n, SI units, NED/FRD; NaN when unknown):
 

@@ -1,4 +1,5 @@
-"""Headless closed-loop runner: a control law around the REMUS 100 Plant or the 3-state model.
+"""
+Headless closed-loop runner: a control law around the REMUS 100 Plant or the 3-state model.
 
 Lockstep structure (what a DDS lockstep run reproduces): at each control instant
 ``t_k = k T_c`` the runner takes ``plant.measure()``, converts it to a
@@ -31,24 +32,41 @@ MODELS = ('remus100', 'diving3')
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """The closed-loop scenario (keys of ``config/scenario_paper.yaml``, plain YAML).
+    """
+    The closed-loop scenario (keys of ``config/scenario_paper.yaml``, plain YAML).
 
-    Attributes:
-        model: ``'remus100'`` (6-DOF Plant) or ``'diving3'`` (the paper's 3-state model).
-        duration: simulated time, s.
-        physics_dt: plant integration step, s (must divide the control period).
-        control_rate_hz: controller rate, Hz.
-        ref_mean, ref_amplitude, ref_omega: z_d = mean + amplitude sin(omega t); m, m, rad/s.
-        dfz_gain: c of dfz = c z, 1/s.
-        actuator_mode: ``'ideal'`` pitch torque or ``'fins'`` (stern planes).
-        fin_limit_deg: stern-plane limit, deg (converted to rad for the Plant).
-        u0: surge speed set-point, m/s.
-        initial_eta: [x, y, z, phi, theta, psi], m and rad.
-        initial_nu: [u, v, w, p, q, r], m/s and rad/s.
-        transient: metrics ignore t < transient, s.
-        divergence_bound: |e_z| above this (m) counts as divergence; the run stops at
-            10x this bound.
-        sim: further :class:`auv_dive_sim.plant.SimConfig` overrides (remus100 only).
+    Attributes
+    ----------
+    model
+        ``'remus100'`` (6-DOF Plant) or ``'diving3'`` (the paper's 3-state model).
+    duration
+        simulated time, s.
+    physics_dt
+        plant integration step, s (must divide the control period).
+    control_rate_hz
+        controller rate, Hz.
+    ref_mean, ref_amplitude, ref_omega
+        z_d = mean + amplitude sin(omega t); m, m, rad/s.
+    dfz_gain
+        c of dfz = c z, 1/s.
+    actuator_mode
+        ``'ideal'`` pitch torque or ``'fins'`` (stern planes).
+    fin_limit_deg
+        stern-plane limit, deg (converted to rad for the Plant).
+    u0
+        surge speed set-point, m/s.
+    initial_eta
+        [x, y, z, phi, theta, psi], m and rad.
+    initial_nu
+        [u, v, w, p, q, r], m/s and rad/s.
+    transient
+        metrics ignore t < transient, s.
+    divergence_bound
+        |e_z| above this (m) counts as divergence; the run stops at
+        10x this bound.
+    sim
+        further :class:`auv_dive_sim.plant.SimConfig` overrides (remus100 only).
+
     """
 
     model: str = 'remus100'
@@ -100,7 +118,7 @@ class ScenarioConfig:
         return 1.0 / self.control_rate_hz
 
     def reference(self) -> SinusoidReference:
-        """The reference generator (4.2)."""
+        """Return the reference generator (4.2)."""
         return SinusoidReference(self.ref_mean, self.ref_amplitude, self.ref_omega)
 
     def replace(self, **changes: Any) -> ScenarioConfig:
@@ -135,7 +153,8 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
 
 # -- plants ---------------------------------------------------------------------------
 class Diving3Plant:
-    """The 3-state model (auv_dive_sim.diving3) behind the Plant-like interface.
+    """
+    The 3-state model (auv_dive_sim.diving3) behind the Plant-like interface.
 
     RK4 at ``dt`` with the torque held; ``measure()`` returns the VehicleState directly
     (``eta = [x, 0, z, 0, theta, 0]``, ``nu = [u0, 0, 0, 0, q, 0]``, ``x`` integrates
@@ -176,7 +195,7 @@ class Diving3Plant:
             raise FloatingPointError(msg)
 
     def measure(self) -> VehicleState:
-        """The controller's view (noise-free) at the current time."""
+        """Return the controller's view (noise-free) at the current time."""
         z, theta, q = self._x
         p = self.params
         z_dot = -p.u0 * theta + p.dfz_gain * z
@@ -237,17 +256,25 @@ def measurement_to_state(meas: Any) -> VehicleState:
 def run_scenario(controller: Any, cfg: ScenarioConfig, vehicle: Any = None,
                  plant: Any = None,
                  reference: Callable[[float], Reference] | None = None) -> RunLog:
-    """Close the loop for ``cfg.duration`` and return the run log.
+    """
+    Close the loop for ``cfg.duration`` and return the run log.
 
-    Args:
-        controller: any law from :func:`auv_dive_control.laws.make_controller`.
-        cfg: the scenario.
-        vehicle: REMUS parameters (e.g. perturbed); default from the config dir.
-        plant: a prebuilt plant (overrides ``cfg.model``/``vehicle``).
-        reference: ``t -> Reference``; default the scenario's sinusoid.
+    Parameters
+    ----------
+    controller
+        any law from :func:`auv_dive_control.laws.make_controller`.
+    cfg
+        the scenario.
+    vehicle
+        REMUS parameters (e.g. perturbed); default from the config dir.
+    plant
+        a prebuilt plant (overrides ``cfg.model``/``vehicle``).
+    reference
+        ``t -> Reference``; default the scenario's sinusoid.
 
     The run stops early when the plant diverges, the state turns non-finite or
     ``|e_z| > 10 * divergence_bound``; ``meta['stopped_at']`` is then the time.
+
     """
     plant = plant if plant is not None else make_plant(cfg, vehicle)
     ref_fn = reference or cfg.reference()

@@ -1,4 +1,5 @@
-"""Headless paper scenario with every controller: metrics table and the paper's figures.
+"""
+Headless paper scenario with every controller: metrics table and the paper's figures.
 
 ``python -m auv_dive_control.scenario_cli --out DIR`` runs ``config/scenario_paper.yaml``
 for ``robust`` (stern planes), ``paper`` (ideal torque actuator, the paper's setting, and

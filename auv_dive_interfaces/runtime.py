@@ -1,19 +1,21 @@
 """Running auv_dive nodes: the Jazzy main-loop pattern and graph waits.
 
 ``run_node`` spins one node on the EventsExecutor (about half the latency of the
-SingleThreadedExecutor) and ends the Jazzy way. ``parse_wait_spec`` reads the
+SingleThreadedExecutor) until shutdown or until the node completes its ``done`` future,
+and ends the Jazzy way. ``parse_wait_spec`` reads the
 ``wait_for_subscribers`` parameter format ``'topic'`` or ``'topic:count'``.
 """
 from __future__ import annotations
 
 import sys
-from typing import Callable
+from typing import Any, Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.task import Future
 
-__all__ = ['run_node', 'parse_wait_spec', 'StartupError']
+__all__ = ['run_node', 'spin_until_done', 'parse_wait_spec', 'StartupError']
 
 
 class StartupError(RuntimeError):
@@ -38,6 +40,17 @@ def parse_wait_spec(specs: list[str]) -> dict[str, int]:
     return out
 
 
+def spin_until_done(executor: Any, node: Node) -> None:
+    """Spin until the context shuts down or ``node.done`` (a Future, if any) completes.
+
+    Loops over bounded ``spin_until_future_complete`` calls: on this rclpy build a bare
+    ``EventsExecutor.spin()`` does not service timers.
+    """
+    done = getattr(node, 'done', None) or Future()
+    while node.context.ok() and not done.done():
+        executor.spin_until_future_complete(done, timeout_sec=0.5)
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Init rclpy, build the node, spin it until shutdown; return the exit code.
 
@@ -60,7 +73,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
             return 1
         executor = EventsExecutor(context=node.context)
         executor.add_node(node)
-        executor.spin()
+        spin_until_done(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,4 +1,5 @@
-"""The paper's 3-state diving model (2.2) as a pure derivative function.
+"""
+The paper's 3-state diving model (2.2) as a pure derivative function.
 
 ``z' = -u0 theta + dfz``, ``theta' = q``, ``q' = f_q + b tau`` with ``dfz = c z`` (the
 paper's unbounded exogenous term, ``c = 0.01`` 1/s) and a representative ``f_q``, ``b``
@@ -26,15 +27,24 @@ __all__ = ['Diving3Params', 'derivatives', 'pitch_terms']
 
 @dataclass(frozen=True)
 class Diving3Params:
-    """Coefficients of the 3-state model.
+    """
+    Coefficients of the 3-state model.
 
-    Attributes:
-        u0: forward speed, m/s.
-        b: control gain, 1/(kg m^2).
-        m_qq: quadratic pitch damping Mqq, kg m^2.
-        m_uq: linear pitch damping Muq, kg m (multiplied by u0 q).
-        zg_w: restoring moment coefficient zg W, N m.
-        dfz_gain: c in ``dfz = c z``, 1/s.
+    Attributes
+    ----------
+    u0
+        forward speed, m/s.
+    b
+        control gain, 1/(kg m^2).
+    m_qq
+        quadratic pitch damping Mqq, kg m^2.
+    m_uq
+        linear pitch damping Muq, kg m (multiplied by u0 q).
+    zg_w
+        restoring moment coefficient zg W, N m.
+    dfz_gain
+        c in ``dfz = c z``, 1/s.
+
     """
 
     u0: float
@@ -72,7 +82,8 @@ def pitch_terms(x: np.ndarray, p: Diving3Params) -> tuple[float, float, float]:
 
 def derivatives(t: float, x: np.ndarray, u: float | np.ndarray,
                 p: Diving3Params) -> np.ndarray:
-    """Return ``x' = [z', theta', q']`` (new array) for ``x = [z, theta, q]``, ``u = tau``.
+    """
+    Return ``x' = [z', theta', q']`` (new array) for ``x = [z, theta, q]``, ``u = tau``.
 
     Works on shape (3,) or batches (3, n) with ``u`` scalar or (n,).
     """

@@ -95,12 +95,13 @@ def test_leakage_sign_settle_versus_exponential_growth() -> None:
     late_e = est[t > 1000.0, 6]
     assert np.sqrt(np.mean(late_e ** 2)) < 0.1
     t, est, _ = _long_run({'law': 'paper', 'adapt.leakage_sign': 1}, end, 0.2, 400)
-    j1, j2 = np.searchsorted(t, [5.0e3, 2.0e4])
+    j1, j2 = np.searchsorted(t, [3.0e3, 1.0e4])
     slope_p = np.log(est[j2, :6] / est[j1, :6]) / (t[j2] - t[j1])
     # every estimate grows at about alpha gamma (a little faster: the regressors add)
     assert np.all(slope_p > 0.8 * rate) and np.all(slope_p < 3.0 * rate), slope_p
-    # ... and the loop blows up before the corrected run's end (spec: after ~4e4 s)
-    assert t[-1] < end - 100.0 or est[-1, :6].max() > 50.0
+    # ... until the loop blows up (spec: after ~4e4 s at 50 Hz; earlier at this 5 Hz step,
+    # where the growing L3, L5 gains reach the discrete-time stability limit sooner)
+    assert t[-1] < end - 100.0
 
 
 def _step_controller(params: dict, n: int, seed: int = 0):
@@ -197,19 +198,19 @@ def test_nominal_theta_d_dot_matches_finite_difference() -> None:
 
 
 def test_torque_formula_first_step_by_hand() -> None:
-    """(3.4), (3.9), (3.15) at the first step (W = 0, L = 0, no history)."""
+    """(3.4), (3.9), (3.15) at the first step (W = 0, L_hat = L0, no history)."""
     c = make_controller({'law': 'paper', 'adapt.L0': [0.1, 0.2, 0.3, 0.4, 0.5]})
     z, th, q, zdot = 10.5, 0.1, 0.02, -0.1
     ref = Reference(10.0, 0.3, 0.01)
     tau = c.step(_state(0.0, z, th, q, zdot), ref, 0.02)
     u0, k1, k2, k3 = 1.54, 2.0, 3.0, 2.0
     l1, l2, l3, l4, l5 = 0.1, 0.2, 0.3, 0.4, 0.5
-    g, a = 0.02, 0.005
+    g = 0.02
     e_z = 0.5
     s1 = math.tanh(e_z)
     th_d = (-0.3 + (k1 + l1) * e_z + l2 * s1) / u0
-    dl1 = g * (e_z * e_z - a * l1)
-    dl2 = g * (e_z * s1 - a * l2)
+    dl1 = g * e_z * e_z            # L_hat = L0 (initial estimate = leakage target)
+    dl2 = g * e_z * s1
     ez_dot = zdot - 0.3
     s1d = (1 - s1 * s1) * ez_dot
     th_d_dot = (-0.01 + dl1 * e_z + (k1 + l1) * ez_dot + dl2 * s1 + l2 * s1d) / u0

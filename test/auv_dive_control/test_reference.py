@@ -13,7 +13,7 @@ from auv_dive_control.reference import ReferencePrefilter, SinusoidReference
 def test_sinusoid_is_the_papers_and_derivatives_are_consistent() -> None:
     ref = SinusoidReference()
     r = ref(0.0)
-    assert (r.z_d, r.z_d_dot, r.z_d_ddot) == (10.0, 0.6, 0.0)     # (4.2)
+    np.testing.assert_allclose(r, (10.0, 0.6, 0.0), rtol=1e-15, atol=1e-15)     # (4.2)
     h = 1e-5
     for t in (1.0, 7.3, 100.0):
         np.testing.assert_allclose((ref(t + h).z_d - ref(t - h).z_d) / (2 * h),

@@ -1,0 +1,98 @@
+"""Start/stop recorder, player and test publisher processes for the DDS tests."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+class Proc:
+    """A child process whose stderr is collected in the background."""
+
+    def __init__(self, cmd: list[str], env: dict[str, str]) -> None:
+        self.popen = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        for line in self.popen.stdout:
+            self.lines.append(line)
+
+    @property
+    def output(self) -> str:
+        """Everything the process printed so far."""
+        return ''.join(self.lines)
+
+    def wait_for(self, text: str, timeout: float = 20.0) -> None:
+        """Wait until ``text`` appears in the output."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if text in self.output:
+                return
+            if self.popen.poll() is not None:
+                break
+            time.sleep(0.05)
+        msg = f'{text!r} not printed within {timeout} s; output:\n{self.output}'
+        raise AssertionError(msg)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        """Send ``sig`` and wait for the exit code (SIGKILL after the timeout)."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+        try:
+            rc = self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            rc = self.popen.wait(5)
+        self._thread.join(5)
+        return rc
+
+    def wait(self, timeout: float = 60.0) -> int:
+        """Wait for a normal exit."""
+        rc = self.popen.wait(timeout)
+        self._thread.join(5)
+        return rc
+
+
+def recorder(env: dict[str, str], output: Path, *params: str,
+             params_file: Path | None = None) -> Proc:
+    """Start the recorder node writing ``output``; params as 'name:=value'.
+
+    With ``params_file`` the -p overrides are node-qualified (a plain -p does not
+    override a node-specific entry of the file).
+    """
+    node = 'auv_dive_recorder:' if params_file is not None else ''
+    cmd = [sys.executable, '-m', 'auv_dive_bag.recorder', '--ros-args']
+    if params_file is not None:
+        cmd += ['--params-file', str(params_file)]
+    cmd += ['-p', f'{node}output:={output}']
+    for p in params:
+        cmd += ['-p', node + p]
+    return Proc(cmd, env)
+
+
+def player(env: dict[str, str], bag: Path, *params: str) -> Proc:
+    """Start the player node on ``bag``."""
+    cmd = [sys.executable, '-m', 'auv_dive_bag.player', '--ros-args', '-p', f'bag:={bag}']
+    for p in params:
+        cmd += ['-p', p]
+    return Proc(cmd, env)
+
+
+def publisher(env: dict[str, str], out: Path, *args: str) -> Proc:
+    """Start test/auv_dive_bag/publisher_proc.py; its summary goes to ``out``."""
+    return Proc([sys.executable, str(HERE / 'publisher_proc.py'), '--out', str(out), *args],
+                env)
+
+
+def sent(out: Path) -> dict[str, list[list[int]]]:
+    """What the test publisher published: {topic: [[k, stamp_ns], ...]}."""
+    return json.loads(out.read_text())['sent']

@@ -1,0 +1,110 @@
+"""Player over DDS: record -> play -> record again gives the same messages and stamps.
+
+'Same stamps' means: header stamps (and every decoded field) are identical; log times
+of the second bag are the replay's receive times, so only their spacing is compared:
+each message's offset from the first message equals the original offset divided by the
+rate, within the playback jitter tolerance stated below.
+"""
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auv_dive_bag.reader import open_bag
+
+from . import rosproc
+
+pytestmark = pytest.mark.ros
+
+JITTER = 0.05  # s: publish-time scheduling + DDS delivery jitter on a loaded 2-core host
+
+
+def _decoded(path: Path) -> dict[str, list]:
+    out: dict[str, list] = {}
+    for raw, msg in open_bag(path, strict=True).decoded():
+        out.setdefault(raw.topic, []).append((raw.log_time, msg))
+    return out
+
+
+def _stamp(msg) -> int:
+    """Header stamp (Clock: its time; Float64MultiArray, which has none: its data[0])."""
+    if hasattr(msg, 'header'):
+        return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+    if hasattr(msg, 'clock'):
+        return msg.clock.sec * 10**9 + msg.clock.nanosec
+    return int(msg.data[0])
+
+
+@pytest.fixture
+def first_bag(ros_env: dict, tmp_path: Path) -> Path:
+    """A recorded run of the test publisher (100 Hz, 1.5 s, all five topics)."""
+    bag = tmp_path / 'first'
+    rec = rosproc.recorder(ros_env, bag)
+    pub = rosproc.publisher(ros_env, tmp_path / 'sent.json', '--rate', '100',
+                            '--duration', '1.5')
+    assert pub.wait(60) == 0
+    time.sleep(0.8)
+    assert rec.stop(signal.SIGINT) == 0
+    return bag
+
+
+def _replay(ros_env: dict, src: Path, dst: Path, *params: str) -> None:
+    rec = rosproc.recorder(ros_env, dst, 'all_topics:=true',
+                           "exclude:=['/rosout', '/parameter_events']")
+    rec.wait_for('recording')
+    play = rosproc.player(ros_env, src, 'wait_for_subscribers:=10.0', *params)
+    assert play.wait(60) == 0, play.output
+    time.sleep(0.8)
+    assert rec.stop(signal.SIGINT) == 0, rec.output
+
+
+def test_round_trip_same_messages_order_and_stamps(ros_env: dict, tmp_path: Path,
+                                                   first_bag: Path) -> None:
+    _replay(ros_env, first_bag, tmp_path / 'second')
+    a, b = _decoded(first_bag), _decoded(tmp_path / 'second')
+    assert sorted(a) == sorted(b)
+    for topic in a:
+        assert len(a[topic]) == len(b[topic]) == 150, topic
+        assert [_stamp(m) for _, m in a[topic]] == [_stamp(m) for _, m in b[topic]]
+        if topic == '/odom':
+            assert [m.pose.pose.position.x for _, m in a[topic]] == \
+                [m.pose.pose.position.x for _, m in b[topic]]
+        if topic == '/controller/internals':
+            assert [list(m.data) for _, m in a[topic]] == [list(m.data) for _, m in b[topic]]
+    # merged order: sorting both bags by (header stamp, topic) gives the same sequence
+    # (cross-topic delivery order within one publish instant is not defined by DDS)
+    stamped = [t for t in a if t != '/controller/internals']
+    seq_a = sorted((_stamp(m), t) for t in stamped for _, m in a[t])
+    seq_b = sorted((_stamp(m), t) for t in stamped for _, m in b[t])
+    assert seq_a == seq_b
+    la = np.array([lt for lt, _ in a['/odom']], dtype=float) * 1e-9
+    lb = np.array([lt for lt, _ in b['/odom']], dtype=float) * 1e-9
+    np.testing.assert_allclose(lb - lb[0], la - la[0], atol=JITTER)
+
+
+def test_rate_topic_selection_remap_and_clock(ros_env: dict, tmp_path: Path,
+                                              first_bag: Path) -> None:
+    _replay(ros_env, first_bag, tmp_path / 'fast', 'rate:=2.0',
+            "topics:=['odom', 'cmd/pitch_torque']", "remap:=['/odom:=/replayed/odom']",
+            'clock:=player', 'clock_rate:=50.0')
+    a, b = _decoded(first_bag), _decoded(tmp_path / 'fast')
+    assert set(b) == {'/replayed/odom', '/cmd/pitch_torque', '/clock'}
+    assert [_stamp(m) for _, m in b['/replayed/odom']] == [_stamp(m) for _, m in a['/odom']]
+    la = np.array([lt for lt, _ in a['/odom']], dtype=float) * 1e-9
+    lb = np.array([lt for lt, _ in b['/replayed/odom']], dtype=float) * 1e-9
+    np.testing.assert_allclose(lb - lb[0], (la - la[0]) / 2.0, atol=JITTER)
+    # the player's /clock is the bag's log time: it spans the original recording window
+    clock = np.array([_stamp(m) for _, m in b['/clock']], dtype=float)
+    assert np.all(np.diff(clock) >= 0)
+    assert clock[0] >= a['/odom'][0][0] - 1 and clock[-1] <= a['/cmd/pitch_torque'][-1][0] + 1
+    assert clock[-1] - clock[0] >= 0.9 * (la[-1] - la[0]) * 1e9
+
+
+def test_player_bad_bag_is_a_clear_error(ros_env: dict, tmp_path: Path) -> None:
+    play = rosproc.player(ros_env, tmp_path / 'nope')
+    assert play.wait(30) == 2
+    assert 'does not exist' in play.output

@@ -1,0 +1,56 @@
+"""Successive-loop PID baseline."""
+from __future__ import annotations
+
+import numpy as np
+
+from auv_dive_control.laws import make_controller
+from auv_dive_control.reference import Reference
+from auv_dive_control.state import VehicleState
+
+
+def _s(z: float, theta: float, q: float, z_dot: float) -> VehicleState:
+    return VehicleState(0.0, np.array([0.0, 0.0, z, 0.0, theta, 0.0]),
+                        np.array([1.54, 0.0, 0.0, 0.0, q, 0.0]), z_dot)
+
+
+def test_first_step_by_hand_and_feedforward_switch() -> None:
+    c = make_controller({'law': 'pid'})
+    ref = Reference(10.0, 0.3, 0.0)
+    tau = c.step(_s(10.2, 0.05, 0.01, 0.1), ref, 0.02)
+    theta_d = -0.3 / 1.54 + 1.0 * 0.2 + 1.0 * (0.1 - 0.3)        # ff + kp e_z + kd e_z'
+    expect = -(40.0 * (0.05 - theta_d) + 25.0 * 0.01)
+    np.testing.assert_allclose(c.internals()[c.internal_names.index('theta_d')], theta_d,
+                               rtol=1e-14)
+    np.testing.assert_allclose(tau, min(max(expect, -3.5), 3.5), rtol=1e-14)
+    c2 = make_controller({'law': 'pid', 'feedforward': False})
+    c2.step(_s(10.0, 0.0, 0.0, 0.3), ref, 0.02)
+    assert c2.internals()[c2.internal_names.index('theta_d')] == 0.0
+
+
+def test_anti_windup_holds_integrators_under_saturation() -> None:
+    c = make_controller({'law': 'pid'})
+    ref = Reference(10.0, 0.0, 0.0)
+    names = c.internal_names
+    for _ in range(5000):        # 100 s stuck 5 m too deep, pitched nose down: saturates
+        tau = c.step(_s(15.0, -0.5, 0.0, 0.0), ref, 0.02)
+    v = dict(zip(names, c.internals()))
+    assert tau == 3.5 and v['saturated'] == 1.0 and v['theta_saturated'] == 1.0
+    # integrators froze instead of growing for 100 s
+    assert abs(v['I_z']) * 0.05 <= 0.3 + 1e-12 and v['I_z'] < 1.0
+    assert abs(v['I_theta']) * 5.0 <= 3.0 + 1e-12
+    # no wound-up integrator is left: at zero depth error and on the new pitch command
+    # only the (clamped) pitch integrator acts, and it is within its clamp
+    theta_new = 0.05 * v['I_z']
+    tau = c.step(_s(10.0, theta_new, 0.0, 0.0), ref, 0.02)
+    assert abs(tau) <= 3.0 + 1e-9
+
+
+def test_state_round_trip() -> None:
+    c = make_controller({'law': 'pid'})
+    ref = Reference(10.0, 0.0, 0.0)
+    for k in range(10):
+        c.step(_s(10.5, 0.01 * k, 0.0, 0.0), ref, 0.02)
+    st = c.get_state()
+    a = [c.step(_s(10.4, 0.1, 0.01, 0.0), ref, 0.02) for _ in range(5)]
+    c.set_state(st)
+    assert [c.step(_s(10.4, 0.1, 0.01, 0.0), ref, 0.02) for _ in range(5)] == a

@@ -1,0 +1,108 @@
+"""Closed loop around the REMUS 100 Plant: tracking, robustness, lockstep structure."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auv_dive_control.errors import ParameterError
+from auv_dive_control.laws import make_controller
+from auv_dive_control.metrics import compute_metrics
+from auv_dive_control.params import load_params_file, validate
+from auv_dive_control.scenario import (ScenarioConfig, load_scenario, make_plant,
+                                       measurement_to_state, perturbed_vehicle, run_scenario)
+from auv_dive_sim.plant import ActuatorCommand
+from auv_dive_sim.remus100 import load_params
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+
+
+def _params(law: str):
+    return validate(load_params_file(CONFIG / f'controller_{law}.yaml'), strict_types=True)
+
+
+def test_shipped_scenario_is_the_papers() -> None:
+    cfg = load_scenario(CONFIG / 'scenario_paper.yaml')
+    assert (cfg.duration, cfg.control_rate_hz, cfg.u0, cfg.dfz_gain) == (600.0, 50.0, 1.54,
+                                                                         0.01)
+    assert (cfg.ref_mean, cfg.ref_amplitude, cfg.ref_omega) == (10.0, 3.0, 0.2)
+    assert cfg.actuator_mode == 'fins' and cfg.fin_limit_deg == 15.0
+
+
+def test_robust_tracks_the_paper_trajectory_with_stern_planes() -> None:
+    cfg = load_scenario(CONFIG / 'scenario_paper.yaml')
+    log = run_scenario(make_controller(_params('robust')), cfg)
+    m = compute_metrics(log)
+    assert log.meta['stopped_at'] is None and m['diverged'] == 0.0
+    assert m['rms_e_z'] < 0.10, m['rms_e_z']                 # measured 0.068 m
+    # the fins really are the actuator: achieved torque = Muu_ds u^2 ds, within +-15 deg
+    assert np.abs(log['stern_plane']).max() <= np.radians(15.0) + 1e-12
+    assert np.abs(log['tau_cmd']).max() <= 3.5
+    np.testing.assert_allclose(log['tau_achieved'][1:], -6.15 * log['stern_plane'][1:]
+                               * (1.54 * np.ones(len(log) - 1)) ** 2, rtol=0.05, atol=0.02)
+
+
+def test_paper_variant_diverges_with_stern_planes() -> None:
+    """The study's finding (spec): the corrected paper law loses the REMUS with real fins."""
+    cfg = load_scenario(CONFIG / 'scenario_paper.yaml').replace(duration=300.0,
+                                                                physics_dt=0.02)
+    m = compute_metrics(run_scenario(make_controller(_params('paper')), cfg))
+    assert m['diverged'] == 1.0 and m['rms_e_z'] > 1.0
+
+
+@pytest.mark.slow
+def test_robust_beats_baselines_under_coefficient_errors() -> None:
+    """+-30 % on every hydrodynamic coefficient, 5 seeded plants, 250 s each."""
+    cfg = load_scenario(CONFIG / 'scenario_paper.yaml').replace(duration=250.0,
+                                                                physics_dt=0.02)
+    rng = np.random.default_rng(1)
+    plants = [perturbed_vehicle(load_params(), rng, 0.3) for _ in range(5)]
+    rms = {law: [] for law in ('robust', 'pid', 'backstepping')}
+    div = {law: [] for law in rms}
+    for vehicle in plants:
+        for law in rms:
+            m = compute_metrics(run_scenario(make_controller(_params(law)), cfg,
+                                             vehicle=vehicle))
+            rms[law].append(m['rms_e_z'])
+            div[law].append(m['diverged'])
+    r = np.array(rms['robust'])
+    assert not any(div['robust']) and r.max() < 0.10, r      # measured 0.065 .. 0.074 m
+    for base in ('pid', 'backstepping'):
+        b = np.array(rms[base])
+        assert r.max() <= b.max() and r.mean() <= b.mean(), (base, r, b)
+
+
+def test_runner_is_the_lockstep_loop() -> None:
+    """measure at t_k -> step -> plant.step(T_c): a hand-written loop gives the same log."""
+    cfg = ScenarioConfig(duration=6.0)
+    log = run_scenario(make_controller(_params('robust')), cfg)
+    plant = make_plant(cfg)
+    ctrl = make_controller(_params('robust'))
+    ref = cfg.reference()
+    taus, zs = [], []
+    for _ in range(300):
+        meas = plant.measure()
+        state = measurement_to_state(meas)
+        tau = ctrl.step(state, ref(state.t), 0.02)
+        taus.append(tau)
+        zs.append(meas.eta[2])
+        plant.step(0.02, ActuatorCommand(pitch_torque=tau, speed=1.54))
+    np.testing.assert_array_equal(log['tau_cmd'], taus)
+    np.testing.assert_array_equal(log['z'], zs)
+    np.testing.assert_allclose(log['t'], np.arange(300) * 0.02, atol=1e-12)
+    np.testing.assert_array_equal(log['e_z'], log['z'] - log['z_d'])
+
+
+def test_scenario_file_errors(tmp_path: Path) -> None:
+    f = tmp_path / 's.yaml'
+    f.write_text('duration: 10.0\nspeed: 2.0\n')
+    with pytest.raises(ParameterError, match="unknown key 'speed'"):
+        load_scenario(f)
+    f.write_text('duration: -1.0\n')
+    with pytest.raises(ParameterError, match='duration must be a finite number > 0'):
+        load_scenario(f)
+    with pytest.raises(ParameterError, match='must divide the control period'):
+        ScenarioConfig(physics_dt=0.015)
+    with pytest.raises(ParameterError, match="actuator_mode must be 'ideal' or 'fins'"):
+        ScenarioConfig(actuator_mode='torque')
