@@ -15,7 +15,8 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -86,7 +87,9 @@ class Player(Node):
         d('wait_for_subscribers', 0.0, _desc(
             'wait up to this long for every played topic to have a subscriber, s',
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)]))
-        d('queue_depth', 1000, _desc('publisher history depth (keep last), messages'))
+        d('queue_depth', 1000, _desc('publisher history depth (keep last), messages',
+                                     integer_range=[IntegerRange(from_value=1,
+                                                                 to_value=100000)]))
         d('loop', False, _desc('play the bag again and again'))
         path = self.get_parameter('bag').value
         if not path:

@@ -119,9 +119,12 @@ class BatchPlant:
         self.x, self.ds, self.dr, self.integral = x, ds, dr, integral
         return np.all(np.isfinite(x), axis=0)
 
-    def measure(self, i: int, xd: np.ndarray) -> tuple[np.ndarray, np.ndarray, float,
-                                                        np.ndarray, float, float]:
-        """Measurement of vehicle ``i`` as `Plant.measure` (``xd``: batch derivative)."""
+    def measure(self, i: int, xd: np.ndarray) -> tuple[Any, ...]:
+        """
+        Return (eta, nu, z_dot, nu_dot, ds, dr) of vehicle ``i`` as `Plant.measure` does.
+
+        ``xd`` is the batch derivative at the current state and held input (12, n).
+        """
         x = self.x[:, i]
         eta, nu, z_dot, nu_dot = x[:6].copy(), x[6:].copy(), float(xd[2, i]), xd[6:, i].copy()
         if self.noise[i] is not None:

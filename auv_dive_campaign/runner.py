@@ -166,9 +166,17 @@ def execute_batch(tasks: Sequence[RunTask]) -> list[dict[str, Any]]:
     return sorted(rows, key=lambda r: order[r['run_index']])
 
 
-def default_batch_size(n_runs: int, n_workers: int, n_controllers: int) -> int:
-    """Return the runs per batch: whole draws, about 4 batches per worker, <= 8 draws."""
-    draws_per_batch = max(1, min(8, n_runs // max(1, 4 * n_workers * n_controllers)))
+def default_batch_size(n_runs: int, n_workers: int, n_controllers: int,
+                       batched: bool = False) -> int:
+    """
+    Return the runs per batch, in whole draws.
+
+    About 4 batches per worker and at most 8 draws a batch; a vectorised (``batched``)
+    run function gets about 2 batches per worker and up to 32 draws, since it pays only
+    with many vehicles at once.
+    """
+    per, cap = (2, 32) if batched else (4, 8)
+    draws_per_batch = max(1, min(cap, n_runs // max(1, per * n_workers * n_controllers)))
     return draws_per_batch * n_controllers
 
 
@@ -203,7 +211,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, backend: Any = None, *
     bar = _progress(spec.n_runs, len(done), progress)
     try:
         size = batch_size or spec.batch_size or default_batch_size(
-            len(todo), backend.n_workers, len(spec.controllers))
+            len(todo), backend.n_workers, len(spec.controllers),
+            getattr(load_run_function(spec.run_function), 'batched', False))
         for rows in _execute(backend, _chunks(todo, size), max_attempts):
             storage.write_part(out_dir, rows, metadata)
             for r in rows:

@@ -83,44 +83,43 @@ def stamp_to_seconds(stamp: Time) -> float:
 # --- odometry ---------------------------------------------------------------------------
 
 def state_to_odometry(t: float, eta: Sequence[float], nu: Sequence[float], z_dot: float,
-                      ned: bool = False) -> Odometry:
+                      ned: bool = False, out: Odometry | None = None) -> Odometry:
     """Core state -> nav_msgs/Odometry (ENU/FLU by default, NED/FRD with ``ned=True``).
 
     The twist is the body velocity over ground: the horizontal NED rates come from
     ``R nu``, the vertical one is the measured ``z_dot`` (m/s, with the exogenous
-    disturbance), rotated back into the body frame.
+    disturbance), rotated back into the body frame. Scalar math (no numpy) for speed;
+    ``out`` reuses a message (building an Odometry costs tens of microseconds).
     """
-    eta = np.asarray(eta, dtype=float)
-    nu = np.asarray(nu, dtype=float)
-    phi, theta, psi = float(eta[3]), float(eta[4]), float(eta[5])
-    rot = frames.euler_to_rotation(phi, theta, psi)
-    v = np.asarray(nu[:3], dtype=float)
-    rate_ned = rot @ v
-    if rate_ned[2] != z_dot:
-        rate_ned[2] = z_dot
-        v = rot.T @ rate_ned
-    w = np.asarray(nu[3:6], dtype=float)
-    msg = Odometry()
+    x, y, z, phi, theta, psi = (float(c) for c in eta[:6])
+    u, v, w, p, q, r = (float(c) for c in nu[:6])
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    # Third row of R = Rz(psi) Ry(theta) Rx(phi): the NED depth rate of the body velocity.
+    r20, r21, r22 = -st, ct * sf, ct * cf
+    dz = float(z_dot) - (r20 * u + r21 * v + r22 * w)
+    if dz != 0.0:
+        # Add the exogenous vertical rate: v_body += R^T [0, 0, dz].
+        u, v, w = u + r20 * dz, v + r21 * dz, w + r22 * dz
+    msg = Odometry() if out is None else out
     msg.header.stamp = seconds_to_stamp(t)
     if ned:
         msg.header.frame_id = topics.FRAME_ODOM_NED
         msg.child_frame_id = topics.FRAME_BASE_LINK_FRD
-        pos = eta[:3]
         quat = frames.euler_to_quaternion(phi, theta, psi)
     else:
         msg.header.frame_id = topics.FRAME_ODOM
         msg.child_frame_id = topics.FRAME_BASE_LINK
-        pos = frames.ned_to_enu(eta[:3])
+        x, y, z = y, x, -z
         quat = frames.euler_to_quaternion(*frames.euler_ned_frd_to_enu_flu(phi, theta, psi))
-        v = frames.frd_to_flu(v)
-        w = frames.frd_to_flu(w)
-    p = msg.pose.pose.position
-    p.x, p.y, p.z = (float(c) for c in pos)
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = (float(c) for c in quat)
-    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
-    lin.x, lin.y, lin.z = (float(c) for c in v)
-    ang.x, ang.y, ang.z = (float(c) for c in w)
+        v, w, q, r = -v, -w, -q, -r
+    pose = msg.pose.pose
+    pose.position.x, pose.position.y, pose.position.z = x, y, z
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = float(quat[0]), float(quat[1]), float(quat[2]), float(quat[3])
+    tw = msg.twist.twist
+    tw.linear.x, tw.linear.y, tw.linear.z = u, v, w
+    tw.angular.x, tw.angular.y, tw.angular.z = p, q, r
     return msg
 
 
@@ -130,39 +129,45 @@ def odometry_to_state_fields(msg: Odometry) -> StateFields:
     Raises ConversionError on an unknown frame id or a non-finite value (the controller
     turns that into its safe state).
     """
-    p, o = msg.pose.pose.position, msg.pose.pose.orientation
-    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
-    values = (p.x, p.y, p.z, o.x, o.y, o.z, o.w, lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+    pose, tw = msg.pose.pose, msg.twist.twist
+    p, o = pose.position, pose.orientation
+    lin, ang = tw.linear, tw.angular
+    x, y, z = p.x, p.y, p.z
+    quat = (o.x, o.y, o.z, o.w)
+    u, v, w = lin.x, lin.y, lin.z
+    pr, qr, rr = ang.x, ang.y, ang.z
+    values = (x, y, z, *quat, u, v, w, pr, qr, rr)
     if not all(math.isfinite(c) for c in values):
-        text = f'odometry contains NaN or Inf: pose {(p.x, p.y, p.z)}, orientation ' \
-               f'{(o.x, o.y, o.z, o.w)}, twist {(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)}'
+        text = (f'odometry contains NaN or Inf: position {(x, y, z)}, orientation {quat}, '
+                f'twist {(u, v, w, pr, qr, rr)}')
         raise ConversionError(text)
-    pos = np.array([p.x, p.y, p.z])
-    quat = np.array([o.x, o.y, o.z, o.w])
-    v = np.array([lin.x, lin.y, lin.z])
-    w = np.array([ang.x, ang.y, ang.z])
+    frame = msg.header.frame_id
     try:
-        if msg.header.frame_id in (topics.FRAME_ODOM, ''):
-            pos = frames.enu_to_ned(pos)
-            att = frames.euler_enu_flu_to_ned_frd(*frames.quaternion_to_euler(quat))
-        elif msg.header.frame_id == topics.FRAME_ODOM_NED:
-            att = frames.quaternion_to_euler(quat)
+        if frame in (topics.FRAME_ODOM, ''):
+            x, y, z = y, x, -z
+            phi, theta, psi = frames.euler_enu_flu_to_ned_frd(*frames.quaternion_to_euler(quat))
+        elif frame == topics.FRAME_ODOM_NED:
+            phi, theta, psi = frames.quaternion_to_euler(quat)
         else:
             text = (f'odometry header.frame_id must be {topics.FRAME_ODOM!r} or '
-                    f'{topics.FRAME_ODOM_NED!r}, got {msg.header.frame_id!r}')
+                    f'{topics.FRAME_ODOM_NED!r}, got {frame!r}')
             raise ConversionError(text)
+    except ConversionError:
+        raise
     except ValueError as exc:
         raise ConversionError(str(exc)) from exc
-    if msg.child_frame_id in (topics.FRAME_BASE_LINK, ''):
-        v, w = frames.flu_to_frd(v), frames.flu_to_frd(w)
-    elif msg.child_frame_id != topics.FRAME_BASE_LINK_FRD:
+    child = msg.child_frame_id
+    if child in (topics.FRAME_BASE_LINK, ''):
+        v, w, qr, rr = -v, -w, -qr, -rr
+    elif child != topics.FRAME_BASE_LINK_FRD:
         text = (f'odometry child_frame_id must be {topics.FRAME_BASE_LINK!r} or '
-                f'{topics.FRAME_BASE_LINK_FRD!r}, got {msg.child_frame_id!r}')
+                f'{topics.FRAME_BASE_LINK_FRD!r}, got {child!r}')
         raise ConversionError(text)
-    eta = np.array([pos[0], pos[1], pos[2], att[0], att[1], att[2]])
-    rot = frames.euler_to_rotation(*att)
-    z_dot = float(rot[2] @ v)
-    return StateFields(stamp_to_seconds(msg.header.stamp), eta, np.concatenate([v, w]), z_dot)
+    ct = math.cos(theta)
+    z_dot = -math.sin(theta) * u + ct * math.sin(phi) * v + ct * math.cos(phi) * w
+    return StateFields(stamp_to_seconds(msg.header.stamp),
+                       np.array([x, y, z, phi, theta, psi]), np.array([u, v, w, pr, qr, rr]),
+                       z_dot)
 
 
 # --- labelled arrays --------------------------------------------------------------------

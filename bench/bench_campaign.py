@@ -6,6 +6,7 @@ prints the per-run cost, runs per minute, the projected time of a 1,000-run camp
 the campaign's result table. ``--draws 25`` reproduces the example campaign's table.
 
     python bench/bench_campaign.py [--draws 2] [--workers N] [--duration S] [--profile]
+    python bench/bench_campaign.py --draws 25 --batched     # vectorised plants
 """
 from __future__ import annotations
 
@@ -34,9 +35,11 @@ from auv_dive_campaign.spec import loads_campaign  # noqa: E402
 EXAMPLE = REPO / 'config' / 'campaign_example.yaml'
 
 
-def _campaign_text(work: Path, draws: int, duration: float | None) -> str:
+def _campaign_text(work: Path, draws: int, duration: float | None, batched: bool) -> str:
     data = yaml.safe_load(EXAMPLE.read_text())
     data['draws'] = draws
+    if batched:
+        data['run_function'] = 'auv_dive_campaign.batched:run'
     for name, file in list(data['controllers'].items()):
         if not (REPO / 'config' / file).is_file():  # control core's files not there yet
             from auv_dive_control.params import defaults, to_ros_yaml, validate
@@ -60,10 +63,13 @@ def main() -> int:
     ap.add_argument('--duration', type=float, default=None, help='override, s (600 s)')
     ap.add_argument('--out', default=None, help='keep the campaign here (default: temp)')
     ap.add_argument('--profile', action='store_true', help='profile one run in-process')
+    ap.add_argument('--batched', action='store_true',
+                    help='vectorised plants (auv_dive_campaign.batched:run, pays from ~50 '
+                         'runs a batch)')
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        text = _campaign_text(work, args.draws, args.duration)
+        text = _campaign_text(work, args.draws, args.duration, args.batched)
         (work / 'campaign.yaml').write_text(text)
         spec = loads_campaign(text, source_path=str(work / 'campaign.yaml'),
                               base_dir=REPO / 'config')
@@ -86,9 +92,11 @@ def main() -> int:
         per_run = table.column('wall_time_s').to_pylist()
         ctrl = table.column('controller').to_pylist()
         print(f'paper scenario ({spec.scenario_overrides.get("duration", 600.0)} s '
-              f'simulated), {summary.executed} runs on {workers} workers: {wall:.1f} s wall')
+              f'simulated), {summary.executed} runs on {workers} workers, run function '
+              f'{spec.run_function}: {wall:.1f} s wall')
         print(f'closed-loop runs per minute: {60.0 * summary.executed / wall:.1f}')
-        print(f'per-run cost (one core): median {statistics.median(per_run):.2f} s')
+        print(f'per-run cost (one core; batched: batch time / runs): '
+              f'median {statistics.median(per_run):.2f} s')
         for c in spec.controller_names:
             v = [w for w, k in zip(per_run, ctrl) if k == c]
             print(f'  {c:<13} median {statistics.median(v):.2f} s')

@@ -149,3 +149,33 @@ def test_skipping_the_truth_changes_no_metric(tmp_path: Path) -> None:
         assert fast.status == full.status
         for k, v in full.metrics.items():
             np.testing.assert_equal(fast.metrics[k], v, err_msg=k)
+
+
+def test_batched_plants_match_single_runs(tmp_path: Path) -> None:
+    from auv_dive_campaign import batched
+    from auv_dive_campaign.closed_loop import run
+    path = _campaign(tmp_path, draws=3, uncertainty={
+        'coefficients': {'spread': 0.2}, 'weight_minus_buoyancy': {'uniform': [-2.0, 2.0]},
+        'current_speed': {'uniform': [0.0, 0.3]},
+        'current_direction_deg': {'uniform': [0.0, 360.0]},
+        'sensor_noise_scale': {'uniform': [0.5, 2.0]},
+        'initial_pitch_deg': {'uniform': [-5.0, 5.0]},
+        'fin_limit_deg': {'uniform': [12.0, 15.0]}})
+    data = yaml.safe_load(path.read_text())
+    # A tight bound: some runs end 'diverged' and 'paper' is stopped early (|e_z| > 10 x
+    # bound) - a stopped vehicle must not disturb the others of the batch.
+    data['controllers']['paper'] = _controller_file(tmp_path, 'paper').name
+    data['divergence'] = {'max_depth_error': 0.3}
+    path.write_text(yaml.safe_dump(data))
+    tasks = make_tasks(load_campaign(path))
+    together = batched.run(tasks)
+    assert batched.run.batched
+    for task, b in zip(tasks, together):
+        a = run(task)
+        assert a.status == b.status, task.controller
+        assert a.message == b.message
+        # Same arithmetic in the same order; numpy vs math sin/cos may differ by an ulp.
+        for k, v in a.metrics.items():
+            np.testing.assert_allclose(b.metrics[k], v, rtol=1e-9, atol=1e-12, err_msg=k)
+    stopped = [o.message.startswith('stopped at') for o in together]
+    assert any(stopped) and not all(stopped)
