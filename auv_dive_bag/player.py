@@ -165,12 +165,16 @@ class Player(Node):
         self.get_logger().warning(f'no subscriber after {timeout:g} s on {idle}; playing')
 
     def _publish_clock(self, bag_ns: int) -> None:
+        # never backwards: log times of messages on different topics may interleave
+        bag_ns = max(bag_ns, self._last_clock_ns)
+        self._last_clock_ns = bag_ns
         self.clock_pub.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000,
                                                 nanosec=bag_ns % 1_000_000_000)))
 
     def play_once(self) -> int:
         """Play the bag once; return the number of messages published."""
         t0 = self.bag.start_time + self.offset_ns
+        self._last_clock_ns = 0
         start = time.monotonic()
         last_clock = -float('inf')
         count = 0

@@ -19,6 +19,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import closed_loop
+from .closed_loop import check_controller_file, check_scenario, coefficient_names
+
+__all__ = ['BatchPlant', 'check_controller_file', 'check_scenario', 'coefficient_names',
+           'run']
 
 
 class BatchPlant:

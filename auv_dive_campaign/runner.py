@@ -172,10 +172,10 @@ def default_batch_size(n_runs: int, n_workers: int, n_controllers: int,
     Return the runs per batch, in whole draws.
 
     About 4 batches per worker and at most 8 draws a batch; a vectorised (``batched``)
-    run function gets about 2 batches per worker and up to 32 draws, since it pays only
-    with many vehicles at once.
+    run function gets about 1 batch per worker and up to 32 draws, since it pays only
+    with many vehicles (about 50 or more) at once.
     """
-    per, cap = (2, 32) if batched else (4, 8)
+    per, cap = (1, 32) if batched else (4, 8)
     draws_per_batch = max(1, min(cap, n_runs // max(1, per * n_workers * n_controllers)))
     return draws_per_batch * n_controllers
 

@@ -166,7 +166,12 @@ def _spread(value: Any, key: str, distribution: str) -> float:
 
 def coefficient_names(run_function: str = DEFAULT_RUN_FUNCTION) -> tuple[str, ...]:
     """Names of the coefficients a campaign may perturb (the run function's plant)."""
-    return tuple(_hook(run_function, 'coefficient_names')())
+    hook = _hook(run_function, 'coefficient_names')
+    if hook is None:
+        msg = (f'run function {run_function!r} names no perturbable coefficients '
+               f'(its module has no coefficient_names())')
+        raise _fail('uncertainty.coefficients', msg)
+    return tuple(hook())
 
 
 def _parse_coefficients(value: Any, known: tuple[str, ...]) -> CoefficientSpread:

@@ -1,4 +1,5 @@
-"""Controller node ``auv_dive_controller``: a diving law from auv_dive_control over DDS.
+"""
+Controller node ``auv_dive_controller``: a diving law from auv_dive_control over DDS.
 
 Consumes ``odom`` (nav_msgs/Odometry; ENU/FLU or NED/FRD by frame id, twist over ground,
 as a vehicle's navigation filter publishes it) and ``reference/depth``; publishes
@@ -40,7 +41,7 @@ from auv_dive_control.reference import Reference, ReferencePrefilter, SinusoidRe
 from auv_dive_control.state import VehicleState
 from auv_dive_interfaces import conversions as cv
 from auv_dive_interfaces import qos, topics
-from auv_dive_interfaces.parameters import NodeParam, ParameterSet
+from auv_dive_interfaces.parameters import NodeParam, ParameterSet, undeclared_overrides
 from auv_dive_interfaces.runtime import StartupError, parse_wait_spec, run_node
 
 __all__ = ['ControllerNode', 'NODE_PARAMS', 'main']
@@ -69,8 +70,8 @@ NODE_PARAMS = (
               'set-point prefilter (topic mode)', 0.0, 100.0, 'rad/s', True),
     NodeParam('use_achieved_torque', False, bool, 'pass the achieved torque from sim/truth '
               '(tau) to saturation-aware adaptation (simulation only)'),
-    NodeParam('wait_for_subscribers', ['cmd/pitch_torque'], tuple, "before the first step "
-              "wait until these publishers are matched: 'topic' or 'topic:count'",
+    NodeParam('wait_for_subscribers', [''], tuple, "at start, wait until these publishers "
+              "are matched: 'topic' or 'topic:count' (e.g. the recorder's; '' = none)",
               read_only=True),
     NodeParam('start_timeout', 20.0, float, 'give up waiting for subscribers after this',
               0.0, 3600.0, 's'),
@@ -95,6 +96,10 @@ class ControllerNode(Node):
         self.law = self.node_params['law']
         self.law_params = ParameterSet(self, schema(self.law)[1:], check_all=self._check_law,
                                        on_change=self._apply_law)
+        unknown = undeclared_overrides(self)
+        if unknown:
+            msg = f'unknown parameter(s) {unknown} for {self.get_name()}'
+            raise StartupError(msg)
         try:
             params = validate(self._law_values(self.law_params.as_dict()), strict_types=True)
         except ParameterError as exc:
@@ -178,7 +183,7 @@ class ControllerNode(Node):
         if unknown:
             msg = f'wait_for_subscribers: the controller publishes no {unknown}'
             raise StartupError(msg)
-        if self.lockstep is False and not need:
+        if not need:
             return
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end:

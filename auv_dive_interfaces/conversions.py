@@ -1,4 +1,5 @@
-"""Messages <-> core values at the ROS edge (ENU/FLU on the wire, NED/FRD in the core).
+"""
+Messages <-> core values at the ROS edge (ENU/FLU on the wire, NED/FRD in the core).
 
 * ``nav_msgs/Odometry``: pose in ``odom`` (ENU) or ``odom_ned`` (NED); twist in
   ``base_link`` (FLU) or ``base_link_frd`` (FRD), body velocity over ground, so the depth
@@ -47,7 +48,8 @@ class ConversionError(ValueError):
 
 
 class StateFields(NamedTuple):
-    """Vehicle state read from an Odometry message, in the core's NED/FRD convention.
+    """
+    Vehicle state read from an Odometry message, in the core's NED/FRD convention.
 
     ``t`` s; ``eta`` (6,) [x, y, z, phi, theta, psi] m and rad (NED, ZYX Euler); ``nu``
     (6,) [u, v, w, p, q, r] m/s and rad/s (FRD, over ground); ``z_dot`` depth rate, m/s.
@@ -84,7 +86,8 @@ def stamp_to_seconds(stamp: Time) -> float:
 
 def state_to_odometry(t: float, eta: Sequence[float], nu: Sequence[float], z_dot: float,
                       ned: bool = False, out: Odometry | None = None) -> Odometry:
-    """Core state -> nav_msgs/Odometry (ENU/FLU by default, NED/FRD with ``ned=True``).
+    """
+    Core state -> nav_msgs/Odometry (ENU/FLU by default, NED/FRD with ``ned=True``).
 
     The twist is the body velocity over ground: the horizontal NED rates come from
     ``R nu``, the vertical one is the measured ``z_dot`` (m/s, with the exogenous
@@ -124,7 +127,8 @@ def state_to_odometry(t: float, eta: Sequence[float], nu: Sequence[float], z_dot
 
 
 def odometry_to_state_fields(msg: Odometry) -> StateFields:
-    """nav_msgs/Odometry (ENU/FLU or NED/FRD by its frame ids) -> core state fields.
+    """
+    nav_msgs/Odometry (ENU/FLU or NED/FRD by its frame ids) -> core state fields.
 
     Raises ConversionError on an unknown frame id or a non-finite value (the controller
     turns that into its safe state).
@@ -186,7 +190,7 @@ def labelled_array(names: Sequence[str], values: Iterable[float]) -> Float64Mult
 
 
 def labelled_array_names(msg: Float64MultiArray) -> tuple[str, ...]:
-    """The labels of a labelled Float64MultiArray (empty if it has none)."""
+    """Return the labels of a labelled Float64MultiArray (empty if it has none)."""
     if not msg.layout.dim or not msg.layout.dim[0].label:
         return ()
     return tuple(msg.layout.dim[0].label.split(','))
@@ -221,7 +225,8 @@ def pitch_torque_to_wrench(tau: float, t: float,
 
 
 def wrench_to_pitch_torque(msg: WrenchStamped) -> float:
-    """WrenchStamped (frame base_link FLU or base_link_frd FRD) -> tau, N m (FRD, + nose up).
+    """
+    Read tau (N m, FRD, + nose up) from a WrenchStamped in base_link (FLU) or base_link_frd.
 
     An empty frame id is read as base_link (REP 103). ConversionError on any other frame
     or a non-finite torque.
@@ -255,7 +260,8 @@ def fins_to_joint_state(t: float, stern_plane: float | None,
 
 
 def joint_state_to_fins(msg: JointState) -> tuple[float | None, float | None]:
-    """JointState -> (stern_plane, rudder) in rad; None for a joint not in the message.
+    """
+    Read (stern_plane, rudder) in rad from a JointState; None for a joint not in the message.
 
     ConversionError if positions and names disagree in length or a value is not finite.
     """
@@ -283,7 +289,7 @@ def diagnostic_status(name: str, hardware_id: str, level: int | bytes, message: 
 
 
 def diagnostic_array(t: float, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
-    """DiagnosticArray stamped t (s)."""
+    """Build a DiagnosticArray stamped t (s)."""
     msg = DiagnosticArray()
     msg.header.stamp = seconds_to_stamp(t)
     msg.status = list(statuses)

@@ -1,4 +1,5 @@
-"""Marine (NED/FRD) <-> ROS (ENU/FLU, REP 103) frame conversions, pure numpy.
+"""
+Marine (NED/FRD) <-> ROS (ENU/FLU, REP 103) frame conversions, pure numpy.
 
 The core works in a North-East-Down world frame and a Forward-Right-Down body frame
 (Fossen/SNAME); ROS topics use East-North-Up (REP 103/105) and Forward-Left-Up.
@@ -27,6 +28,7 @@ __all__ = [
     'quaternion_to_euler', 'quaternion_to_rotation', 'rotation_to_quaternion',
     'euler_ned_frd_to_enu_flu', 'euler_enu_flu_to_ned_frd',
     'quaternion_ned_frd_to_enu_flu', 'quaternion_enu_flu_to_ned_frd', 'wrap_angle',
+    'body_velocity_over_ground',
 ]
 
 # World axes permutation NED <-> ENU (involution).
@@ -141,7 +143,8 @@ def rotation_to_quaternion(rot: np.ndarray) -> np.ndarray:
 
 
 def euler_ned_frd_to_enu_flu(phi: float, theta: float, psi: float) -> tuple[float, float, float]:
-    """Attitude of FRD in NED (phi, theta, psi) -> attitude of FLU in ENU (roll, pitch, yaw).
+    """
+    Attitude of FRD in NED (phi, theta, psi) -> attitude of FLU in ENU (roll, pitch, yaw).
 
     Closed form of ``R_enu_flu = M R_ned_frd F``: roll = phi, pitch = -theta,
     yaw = pi/2 - psi wrapped to [-pi, pi). Radians.
@@ -176,3 +179,19 @@ def quaternion_ned_frd_to_enu_flu(q: np.ndarray) -> np.ndarray:
 def quaternion_enu_flu_to_ned_frd(q: np.ndarray) -> np.ndarray:
     """Orientation quaternion of FLU in ENU -> of FRD in NED, (x, y, z, w), w >= 0."""
     return _swap_marine_ros(q)
+
+
+def body_velocity_over_ground(eta: np.ndarray, nu: np.ndarray, z_dot: float) -> np.ndarray:
+    """
+    Return nu (6,) with the linear part replaced by the FRD velocity over ground.
+
+    The core's ``nu`` excludes the exogenous depth rate (``z' = (R nu)_z + dfz``); the
+    Odometry twist carries it: ``v_ground = v + R^T [0, 0, z_dot - (R v)_z]``, so that
+    ``(R v_ground)_z = z_dot``. This is the state a controller sees through ``odom``.
+    """
+    phi, theta = float(eta[3]), float(eta[4])
+    ct = math.cos(theta)
+    row = np.array([-math.sin(theta), ct * math.sin(phi), ct * math.cos(phi)])
+    out = np.array(nu, dtype=float)
+    out[:3] += row * (float(z_dot) - float(row @ out[:3]))
+    return out

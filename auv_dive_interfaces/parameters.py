@@ -1,4 +1,5 @@
-"""Declare ROS parameters from a schema, with descriptors and an on-set validator.
+"""
+Declare ROS parameters from a schema, with descriptors and an on-set validator.
 
 A schema is a sequence of specs with the attributes of
 ``auv_dive_control.params.ParamSpec`` (``name, default, type, description, min, max,
@@ -19,14 +20,15 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ['NodeParam', 'descriptor', 'check_value', 'ParameterSet']
+__all__ = ['NodeParam', 'descriptor', 'check_value', 'ParameterSet', 'undeclared_overrides']
 
 _BIG = sys.float_info.max
 
 
 @dataclass(frozen=True)
 class NodeParam:
-    """A node-level parameter (same attributes as auv_dive_control.params.ParamSpec).
+    """
+    A node-level parameter (same attributes as auv_dive_control.params.ParamSpec).
 
     ``type`` is float, int, bool, str, list (of floats) or tuple (list of strings).
     """
@@ -61,7 +63,7 @@ def _range_text(spec: Any) -> str:
 
 
 def descriptor(spec: Any) -> ParameterDescriptor:
-    """ParameterDescriptor of a spec: type, description with unit and range, numeric range."""
+    """Build the ParameterDescriptor of a spec: type, description with unit, range."""
     text = spec.description
     if spec.unit:
         text += f' [{spec.unit}]'
@@ -108,14 +110,14 @@ def check_value(spec: Any, value: Any) -> str | None:
 
 
 class ParameterSet:
-    """The declared parameters of one node, validated on every set.
+    """
+    The declared parameters of one node, validated on every set.
 
-    Args:
-        node: the node (nothing declared yet for these names).
-        specs: the schema.
-        check_all: optional cross-parameter check of the full, merged value dict; returns an
-            error message or None. Runs on every live update and once after declaring.
-        on_change: called with the merged dict after an accepted live update.
+    ``node`` has nothing declared yet for these names; ``specs`` is the schema;
+    ``check_all`` an optional cross-parameter check of the full merged value dict
+    (returns an error message or None; runs on every live update and once after
+    declaring); ``on_change`` is called with the merged dict before an accepted live
+    update is committed (raising ValueError refuses it).
     """
 
     def __init__(self, node: Node, specs: Sequence[Any],
@@ -177,3 +179,10 @@ def _plain(value: Any) -> Any:
     if isinstance(value, (tuple, list)):
         return list(value)
     return value
+
+
+def undeclared_overrides(node: Node) -> list[str]:
+    """Names given to the node (params file, -p) that it never declared: likely typos."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    return sorted(n for n in overrides
+                  if not node.has_parameter(n) and not n.startswith('qos_overrides.'))

@@ -1,4 +1,5 @@
-"""QoS profiles of the auv_dive topics (doc/design.md), one line each saying why.
+"""
+QoS profiles of the auv_dive topics (doc/design.md), one line each saying why.
 
 All streams are reliable: the lockstep loop and the recorder need every sample, and a
 lost sample would make a bag disagree with the run. Keep-last keeps memory bounded.

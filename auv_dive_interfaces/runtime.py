@@ -1,4 +1,5 @@
-"""Running auv_dive nodes: the Jazzy main-loop pattern and graph waits.
+"""
+Running auv_dive nodes: the Jazzy main-loop pattern and graph waits.
 
 ``run_node`` spins one node on the EventsExecutor (about half the latency of the
 SingleThreadedExecutor) until shutdown or until the node completes its ``done`` future,
@@ -41,7 +42,8 @@ def parse_wait_spec(specs: list[str]) -> dict[str, int]:
 
 
 def spin_until_done(executor: Any, node: Node) -> None:
-    """Spin until the context shuts down or ``node.done`` (a Future, if any) completes.
+    """
+    Spin until the context shuts down or ``node.done`` (a Future, if any) completes.
 
     Loops over bounded ``spin_until_future_complete`` calls: on this rclpy build a bare
     ``EventsExecutor.spin()`` does not service timers.
@@ -52,7 +54,8 @@ def spin_until_done(executor: Any, node: Node) -> None:
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin it until shutdown; return the exit code.
+    """
+    Init rclpy, build the node, spin it until shutdown; return the exit code.
 
     A :class:`StartupError` or a refused parameter (from ``--params-file``) prints one
     clear line to stderr and returns 1, so the process exits non-zero.

@@ -1,4 +1,5 @@
-"""Topic names, frame ids and node names of the auv_dive ROS graph (relative names).
+"""
+Topic names, frame ids and node names of the auv_dive ROS graph (relative names).
 
 One place for every name in doc/design.md's ROS contract, so nodes, the recorder, the
 player and tests cannot drift apart.
@@ -39,7 +40,7 @@ JOINT_RUDDER = 'rudder'
 
 # Labels of the Float64MultiArray topics (layout.dim[0].label holds them comma-separated).
 DIVING_STATE_LABELS = ('t', 'z', 'z_dot', 'theta', 'q', 'phi', 'u', 'w')
-SIM_TRUTH_LABELS = ('t', 'f_q', 'b', 'b_inv_f_q', 'dfz')
+SIM_TRUTH_LABELS = ('t', 'f_q', 'b', 'b_inv_f_q', 'dfz', 'tau')   # tau: achieved, N m
 
 SIMULATOR_NODE = 'auv_dive_simulator'
 CONTROLLER_NODE = 'auv_dive_controller'

@@ -1,4 +1,5 @@
-"""Simulator node ``auv_dive_simulator``: the REMUS 100 Plant over DDS.
+"""
+Simulator node ``auv_dive_simulator``: the REMUS 100 Plant over DDS.
 
 Publishes per control period: ``odom`` (nav_msgs/Odometry, pose in ``odom`` ENU, twist
 in ``base_link`` FLU, body velocity over ground, so ``R twist`` gives the depth rate with
@@ -40,7 +41,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from auv_dive_interfaces import conversions as cv
 from auv_dive_interfaces import qos, topics
-from auv_dive_interfaces.parameters import NodeParam, ParameterSet
+from auv_dive_interfaces.parameters import NodeParam, ParameterSet, undeclared_overrides
 from auv_dive_interfaces.runtime import StartupError, parse_wait_spec, run_node
 from auv_dive_sim.errors import ConfigError
 from auv_dive_sim.plant import ActuatorCommand, Plant, SimConfig
@@ -130,6 +131,10 @@ class SimulatorNode(Node):
         self._sim_specs = sim_param_specs()
         self.params = ParameterSet(self, NODE_PARAMS + self._sim_specs,
                                    check_all=self._check)
+        unknown = undeclared_overrides(self)
+        if unknown:
+            msg = f'unknown parameter(s) {unknown} for {self.get_name()}'
+            raise StartupError(msg)
         p = self.params
         try:
             self.config = self._sim_config(p.as_dict())
@@ -181,6 +186,7 @@ class SimulatorNode(Node):
         self.create_subscription(JointState, topics.CMD_FINS, self._on_fins, qos.COMMAND)
         self.create_subscription(Float64, topics.CMD_SPEED, self._on_speed, qos.COMMAND)
         self._t_start = time.monotonic()
+        self._t_first = self._t_start
         self._start_timer = self.create_timer(0.01, self._on_start, clock=self._steady)
         self._tick_timer = None
         watch = min(0.05, p['command_timeout'] / 5.0)
@@ -261,6 +267,7 @@ class SimulatorNode(Node):
                                       f'{waited:.1f} s; starting anyway')
         self.destroy_timer(self._start_timer)
         self._set_health(OK, 'running')
+        self._t_first = time.monotonic()
         self._publish_state()
         if not self.lockstep:
             pace = self.period / self.params['real_time_factor']
@@ -329,13 +336,13 @@ class SimulatorNode(Node):
         if self.lockstep:
             self._pending_ns = ns
             self._wait_start = self._steady.now()
+        odom = cv.state_to_odometry(t, m.eta, m.nu, m.z_dot, out=self._odom_msg)
+        odom.header.stamp = stamp
+        self._odom_pub.publish(odom)   # first: the controller waits for it
         fins = cv.fins_to_joint_state(t, m.stern_plane, m.rudder)
         fins.effort = [float(m.pitch_torque), 0.0]
         fins.header.stamp = stamp
         self._fins_pub.publish(fins)
-        odom = cv.state_to_odometry(t, m.eta, m.nu, m.z_dot, out=self._odom_msg)
-        odom.header.stamp = stamp
-        self._odom_pub.publish(odom)
         self._clock_pub.publish(ClockMsg(clock=stamp))
         odom_ned = cv.state_to_odometry(t, m.eta, m.nu, m.z_dot, ned=True,
                                         out=self._odom_ned_msg)
@@ -347,7 +354,7 @@ class SimulatorNode(Node):
             (t, eta[2], m.z_dot, eta[4], nu[4], eta[3], nu[0], nu[2])))
         tr = self.plant.truth()
         self._truth_pub.publish(cv.labelled_array(
-            topics.SIM_TRUTH_LABELS + ('tau',),
+            topics.SIM_TRUTH_LABELS,
             (t, tr['f_q'], tr['b'], tr['b_inv_f_q'], tr['dfz'], tr['tau'])))
         if self.n_end is not None and self.k >= self.n_end:
             self._set_health(OK, f'finished: {t:.3f} s simulated')
@@ -357,8 +364,10 @@ class SimulatorNode(Node):
         self.finished = True
         self._pending_ns = None
         self.exit_code = code
+        wall = time.monotonic() - self._t_first
         self.get_logger().info(f'run finished at t = {self.plant.t:.3f} s '
-                               f'({self.k} periods, {self.timeouts} timed out)')
+                               f'({self.k} periods, {self.timeouts} timed out) in {wall:.3f} s '
+                               f'wall: real-time factor {self.plant.t / max(wall, 1e-9):.2f}')
         if self.params['exit_at_end']:
             for pub in self._pubs.values():
                 pub.wait_for_all_acked(Duration(seconds=2.0))

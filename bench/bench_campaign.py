@@ -61,6 +61,7 @@ def main() -> int:
     ap.add_argument('--draws', type=int, default=2, help='plants (runs = 4 x draws)')
     ap.add_argument('--workers', type=int, default=None, help='default: every core')
     ap.add_argument('--duration', type=float, default=None, help='override, s (600 s)')
+    ap.add_argument('--batch-size', type=int, default=None, help='runs per batch')
     ap.add_argument('--out', default=None, help='keep the campaign here (default: temp)')
     ap.add_argument('--profile', action='store_true', help='profile one run in-process')
     ap.add_argument('--batched', action='store_true',
@@ -86,7 +87,7 @@ def main() -> int:
         workers = args.workers or os.cpu_count() or 1
         t0 = time.perf_counter()
         with LocalBackend(workers) as pool:
-            summary = run_campaign(spec, out, pool, progress=False)
+            summary = run_campaign(spec, out, pool, batch_size=args.batch_size, progress=False)
         wall = time.perf_counter() - t0
         table = storage.read_results(out)
         per_run = table.column('wall_time_s').to_pylist()

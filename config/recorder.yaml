@@ -21,7 +21,7 @@ auv_dive_recorder:
     chunk_size: 1048576          # bytes before compression
     max_chunk_interval: 0.5      # s: chunks flushed at least this often (SIGKILL loss bound)
     fsync: false                 # fsync at every flush
-    queue_depth: 1000            # subscription depth (keep last)
+    queue_depth: 10000           # subscription depth (keep last): 1 s of stall at 10 kHz
     drain_limit: 200             # messages taken per reader per callback
     discovery_period: 0.5        # s
     controller_params_file: ''   # embedded in the bag (replay/report need it)

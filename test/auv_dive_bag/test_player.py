@@ -20,7 +20,8 @@ from . import rosproc
 
 pytestmark = pytest.mark.ros
 
-JITTER = 0.05  # s: publish-time scheduling + DDS delivery jitter on a loaded 2-core host
+JITTER = 0.1  # s: worst publish-time scheduling + DDS delivery jitter, loaded 2-core host
+TYPICAL = 0.01  # s: the median jitter
 
 
 def _decoded(path: Path) -> dict[str, list]:
@@ -84,6 +85,7 @@ def test_round_trip_same_messages_order_and_stamps(ros_env: dict, tmp_path: Path
     la = np.array([lt for lt, _ in a['/odom']], dtype=float) * 1e-9
     lb = np.array([lt for lt, _ in b['/odom']], dtype=float) * 1e-9
     np.testing.assert_allclose(lb - lb[0], la - la[0], atol=JITTER)
+    assert np.median(np.abs((lb - lb[0]) - (la - la[0]))) < TYPICAL
 
 
 def test_rate_topic_selection_remap_and_clock(ros_env: dict, tmp_path: Path,
@@ -97,10 +99,13 @@ def test_rate_topic_selection_remap_and_clock(ros_env: dict, tmp_path: Path,
     la = np.array([lt for lt, _ in a['/odom']], dtype=float) * 1e-9
     lb = np.array([lt for lt, _ in b['/replayed/odom']], dtype=float) * 1e-9
     np.testing.assert_allclose(lb - lb[0], (la - la[0]) / 2.0, atol=JITTER)
+    assert np.median(np.abs((lb - lb[0]) - (la - la[0]) / 2.0)) < TYPICAL
     # the player's /clock is the bag's log time: it spans the original recording window
-    clock = np.array([_stamp(m) for _, m in b['/clock']], dtype=float)
+    clock = np.array([_stamp(m) for _, m in b['/clock']], dtype=np.int64)
     assert np.all(np.diff(clock) >= 0)
-    assert clock[0] >= a['/odom'][0][0] - 1 and clock[-1] <= a['/cmd/pitch_torque'][-1][0] + 1
+    first = min(v[0][0] for v in a.values())
+    last = max(a['/odom'][-1][0], a['/cmd/pitch_torque'][-1][0])
+    assert clock[0] >= first and clock[-1] <= last
     assert clock[-1] - clock[0] >= 0.9 * (la[-1] - la[0]) * 1e9
 
 

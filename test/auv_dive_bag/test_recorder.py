@@ -164,3 +164,19 @@ def test_all_topics_discovered_best_effort_and_run_config(ros_env: dict, tmp_pat
     assert cfg['scenario'] == 'paper dive' and cfg['package_version']
     custom = b.custom_data
     assert custom['auv_dive.controller_params.path'] == str(ctrl.resolve())
+
+
+def test_sim_time_log_times_follow_clock(ros_env: dict, tmp_path: Path) -> None:
+    bag, sent, _ = _record(ros_env, tmp_path, 100.0, 1.0, signal.SIGINT,
+                           'use_sim_time:=true', "topics:=['odom', 'clock']")
+    b = open_bag(bag, strict=True)
+    dt = 10_000_000  # ns: the publisher's clock advances k * 10 ms
+    log = [raw.log_time for raw, _ in b.decoded(['odom'])]
+    assert len(log) == 100
+    # odom k goes out just before clock k: its log time is the recorder's sim time when
+    # it takes the message, never ahead of k * dt and behind only by the recorder's
+    # processing lag (a burst taken in one callback shares one clock value); 0.3 s here
+    lag = [(k * dt - lt) / 1e9 for k, lt in enumerate(log)]
+    assert max(lag) <= 0.3 and min(lag) >= 0.0, lag
+    assert log == sorted(log)
+    assert sum(1 for x in lag if x <= 0.05) >= 90  # mostly within 5 clock ticks

@@ -65,6 +65,8 @@ def test_per_coefficient_and_exclude(synth_campaign) -> None:
     ({'divergence__max_depth_error': 0.0}, r'max_depth_error.*> 0'),
     ({'run_function': 'auv_dive_campaign.synthetic:nope'}, r"run_function.*no function 'nope'"),
     ({'run_function': 'no_such_module:run'}, r"run_function.*cannot import 'no_such_module'"),
+    ({'run_function': 'auv_dive_campaign.storage:read_results'},
+     r"uncertainty.coefficients.*no coefficient_names"),
 ])
 def test_bad_files_name_the_key(synth_campaign, change: dict, match: str) -> None:
     path = _edit(synth_campaign(), **change)

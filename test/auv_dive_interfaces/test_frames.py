@@ -104,3 +104,18 @@ def test_bad_quaternion_is_refused() -> None:
         frames.quaternion_to_euler([0.0, 0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match='finite'):
         frames.quaternion_to_euler([math.nan, 0.0, 0.0, 1.0])
+
+
+def test_body_velocity_over_ground_recovers_depth_rate() -> None:
+    for att in _random_attitudes(50):
+        att[1] *= 0.6
+        eta = np.concatenate([[0.0, 0.0, 10.0], att])
+        nu = RNG.normal(size=6)
+        dfz = 0.13
+        rot = frames.euler_to_rotation(*att)
+        z_dot = float((rot @ nu[:3])[2]) + dfz
+        out = frames.body_velocity_over_ground(eta, nu, z_dot)
+        # Independent: the NED velocity over ground is R nu + [0, 0, dfz].
+        np.testing.assert_allclose(rot @ out[:3], rot @ nu[:3] + [0.0, 0.0, dfz],
+                                   atol=1e-14)
+        np.testing.assert_array_equal(out[3:], nu[3:])

@@ -1,0 +1,179 @@
+"""Benchmark of the multi-process closed loop over DDS (prints its figures).
+
+1. Real-time factor of the three-process lockstep loop (simulator, controller, recorder)
+   at the default 50 Hz control rate (target >= 20x), and how close the recorded run is
+   to the headless runner.
+2. Command round-trip latency: state published -> command received, against the
+   controller node in lockstep (median, p99).
+3. CPU use of each node in the free-running real-time loop (psutil).
+
+Run: ``python bench/bench_closed_loop.py [--duration 120] [--samples 2000]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from auv_dive_control import scenario as headless  # noqa: E402
+from auv_dive_interfaces import bringup, qos, topics  # noqa: E402
+from auv_dive_interfaces import conversions as cv  # noqa: E402
+from auv_dive_interfaces.processes import start_node  # noqa: E402
+
+CONFIG = REPO / 'config'
+
+
+def _env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONPATH'] = os.pathsep.join([str(REPO)] + [p for p in env.get(
+        'PYTHONPATH', '').split(os.pathsep) if p])
+    return env
+
+
+def _start_three(tmp: Path, env: dict, cfg, lockstep: bool):
+    sim = bringup.sim_parameters(cfg, lockstep, True, bringup.RECORD_WAIT)
+    sim_file = bringup.write_params_file(tmp / 'sim.yaml', topics.SIMULATOR_NODE, sim)
+    ctl = bringup.controller_node_parameters(cfg, lockstep,
+                                             ['cmd/pitch_torque:2', 'controller/internals'])
+    ctl_file = bringup.write_params_file(tmp / 'ctl.yaml', topics.CONTROLLER_NODE, ctl)
+    rec = start_node('recorder', 'auv_dive_bag.recorder',
+                     ['--params-file', str(CONFIG / 'recorder.yaml'), '-p',
+                      f'{topics.RECORDER_NODE}:output:={tmp / "bag"}', '-p',
+                      f'{topics.RECORDER_NODE}:scenario_file:={CONFIG / "scenario_paper.yaml"}',
+                      '-p', f'{topics.RECORDER_NODE}:controller_params_file:='
+                      f'{CONFIG / "controller_robust.yaml"}'], env, tmp / 'rec.log')
+    ctl_p = start_node('controller', 'auv_dive_control.node',
+                       ['--params-file', str(CONFIG / 'controller_robust.yaml'),
+                        '--params-file', str(ctl_file)], env, tmp / 'ctl.log')
+    sim_p = start_node('simulator', 'auv_dive_sim.node', ['--params-file', str(sim_file)],
+                       env, tmp / 'sim.log')
+    return sim_p, ctl_p, rec
+
+
+def bench_lockstep(duration: float, domain: int) -> None:
+    """Print the lockstep real-time factor and the match with the headless runner."""
+    cfg = headless.load_scenario(CONFIG / 'scenario_paper.yaml').replace(duration=duration)
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        t0 = time.monotonic()
+        sim, ctl, rec = _start_three(tmp, _env(domain), cfg, lockstep=True)
+        code = sim.wait(600)
+        total = time.monotonic() - t0
+        time.sleep(0.5)
+        codes = [sim.stop(), ctl.stop(), rec.stop()]
+        m = re.search(r'in ([0-9.]+) s wall: real-time factor ([0-9.]+)', sim.output())
+        print(f'lockstep 3-process loop, {duration:g} s simulated at 50 Hz: exit codes '
+              f'{codes} (sim {code})')
+        if m:
+            print(f'  real-time factor {float(m.group(2)):.1f}x  (run {float(m.group(1)):.2f} s '
+                  f'wall; {duration / total:.1f}x including start-up, {total:.1f} s)')
+        from auv_dive_bag.report import run_log_from_bag
+        from auv_dive_control.laws import make_controller
+        from auv_dive_control.params import load_params_file, validate
+        log = run_log_from_bag(tmp / 'bag')
+        n = int(round(duration * cfg.control_rate_hz))
+        print(f'  bag: {len(log.columns["t"])} control instants (expected {n + 1})')
+        from auv_dive_control.state import VehicleState
+        from auv_dive_interfaces.frames import body_velocity_over_ground
+
+        def edge_state(meas: object) -> VehicleState:
+            nu = body_velocity_over_ground(meas.eta, meas.nu, meas.z_dot)
+            return VehicleState(meas.t, meas.eta, nu, meas.z_dot, meas.pitch_torque)
+        headless.measurement_to_state = edge_state
+        params = validate(load_params_file(CONFIG / 'controller_robust.yaml'),
+                          strict_types=True)
+        ref = headless.run_scenario(make_controller(params), cfg)
+        dz = np.max(np.abs(log.columns['z'][:n] - ref.columns['z']))
+        dtau = np.max(np.abs(log.columns['tau_cmd'][:n] - ref.columns['tau_cmd']))
+        print(f'  DDS vs headless runner: max |dz| {dz:.2e} m, max |dtau| {dtau:.2e} N m')
+
+
+def bench_latency(samples: int, domain: int) -> None:
+    """Print state -> command round-trip latency against the lockstep controller node."""
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+
+    from auv_dive_interfaces.probe import Probe
+    env = _env(domain)
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        f = bringup.write_params_file(tmp / 'c.yaml', topics.CONTROLLER_NODE,
+                                      {'lockstep': True, 'state_timeout': 30.0})
+        ctl = start_node('controller', 'auv_dive_control.node',
+                         ['--params-file', str(CONFIG / 'controller_robust.yaml'),
+                          '--params-file', str(f)], env, tmp / 'ctl.log')
+        got = threading.Event()
+        with Probe() as probe:
+            probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND,
+                         lambda m: got.set())
+            pub = probe.publisher(topics.ODOM, Odometry, qos.STATE)
+            probe.wait_for(lambda: pub.get_subscription_count() > 0 and probe.
+                           publishers_matched(topics.CMD_PITCH_TORQUE) > 0, 30)
+            lat = []
+            for k in range(samples + 50):
+                msg = cv.state_to_odometry(0.02 * (k + 1), [0, 0, 10.2, 0, 0.01, 0],
+                                           [1.54, 0, 0, 0, 0, 0], 0.0)
+                got.clear()
+                t0 = time.perf_counter()
+                pub.publish(msg)
+                if not got.wait(2.0):
+                    continue
+                if k >= 50:
+                    lat.append(time.perf_counter() - t0)
+        ctl.stop()
+    lat_us = np.array(lat) * 1e6
+    print(f'command round trip (odom -> cmd/pitch_torque, lockstep controller, {len(lat)} '
+          f'samples): median {np.median(lat_us):.0f} us, p99 {np.percentile(lat_us, 99):.0f} '
+          'us  (probe on SingleThreadedExecutor, node on EventsExecutor)')
+
+
+def bench_cpu(duration: float, domain: int) -> None:
+    """Print the CPU use of each node in the free-running real-time loop."""
+    import psutil
+    cfg = headless.load_scenario(CONFIG / 'scenario_paper.yaml').replace(
+        duration=duration + 5.0)
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        procs = dict(zip(('simulator', 'controller', 'recorder'),
+                         _start_three(tmp, _env(domain), cfg, lockstep=False)))
+        time.sleep(5.0)     # start-up, discovery
+        ps = {n: psutil.Process(p.pid) for n, p in procs.items()}
+        c0 = {n: sum(p.cpu_times()[:2]) for n, p in ps.items()}
+        t0 = time.monotonic()
+        time.sleep(duration)
+        c1 = {n: sum(p.cpu_times()[:2]) for n, p in ps.items()}
+        wall = time.monotonic() - t0
+        for p in procs.values():
+            p.stop()
+    parts = ', '.join(f'{n} {100 * (c1[n] - c0[n]) / wall:.1f} %' for n in ps)
+    print(f'CPU in free-running real time (50 Hz, {wall:.0f} s, % of one core): {parts}')
+
+
+def main() -> None:
+    """Run the three benchmarks and print their figures."""
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--duration', type=float, default=120.0, help='lockstep sim time, s')
+    ap.add_argument('--samples', type=int, default=2000, help='latency samples')
+    ap.add_argument('--cpu-duration', type=float, default=10.0, help='real-time window, s')
+    args = ap.parse_args()
+    base = 150 + os.getpid() % 60
+    bench_lockstep(args.duration, base)
+    bench_latency(args.samples, base + 1)
+    bench_cpu(args.cpu_duration, base + 2)
+
+
+if __name__ == '__main__':
+    main()
