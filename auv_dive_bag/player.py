@@ -157,7 +157,7 @@ class Player(Node):
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if all(p.get_subscription_count() > 0 for p in pubs):
-                time.sleep(0.2)  # let reliable matching settle on the subscriber side
+                time.sleep(0.5)  # let reliable matching settle on the subscriber side
                 return
             time.sleep(0.02)
         idle = [self.out_names[t] for t, p in self.pubs.items()

@@ -76,9 +76,9 @@ class Recorder(Node):
             'flushed, s (bounds the loss on SIGKILL)',
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
         d('fsync', False, _desc('fsync at every flush (power-loss safe, slower)'))
-        d('queue_depth', 10000, _desc('subscription history depth (keep last), messages',
-                                     integer_range=[IntegerRange(from_value=1,
-                                                                 to_value=100000)]))
+        d('queue_depth', 10000, _desc(
+            'subscription history depth (keep last), messages: 1 s of stall at 10 kHz',
+            integer_range=[IntegerRange(from_value=1, to_value=1000000)]))
         d('drain_limit', 200, _desc(
             'messages taken from one reader per callback before serving the others',
             integer_range=[IntegerRange(from_value=0, to_value=100000)]))

@@ -47,7 +47,7 @@ ADAPTIVE_INTERNALS: tuple[str, ...] = (
     'e_z', 'e_theta', 'e_q', 'theta_d', 'q_d', 'theta_d_dot', 'q_d_dot',
     'L1', 'L2', 'L3', 'L4', 'L5', 'rho_hat', 'W_norm', 'W_phi',
     'tau_raw', 'tau_cmd', 'saturated', 'adapting', 'xi_z', 'xi_theta', 'xi_q') + tuple(
-    f'W[{n}]' for n in TRACKED_WEIGHTS)
+    f'W[{n}]' for n in TRACKED_WEIGHTS) + ('e_z_f', 'd_hat')
 
 
 def _clip(x: float, lim: float) -> float:
@@ -171,16 +171,20 @@ class BacksteppingKinematics:
 
     def _kinematics(self, z: float, theta: float, q: float, z_dot: float, ref: Reference,
                     dt: float, l1: float, l2: float, dl1: float, dl2: float,
-                    e_z: float, s1: float, sigma1: float) -> tuple[float, ...]:
+                    e_z: float, s1: float, sigma1: float, d_hat: float = 0.0,
+                    dd: float = 0.0, g_d: float = 0.0) -> tuple[float, ...]:
         """
         Run steps 1-2 (errors, theta_d, q_d and their rates).
+
+        ``d_hat`` (m/s) is the heave-bias estimate added to ``u0 theta_d``, ``dd`` its rate
+        and ``g_d`` its gain (``d_hat'' = g_d e_z'`` in the analytic derivatives).
 
         Returns ``(theta_d0, e_theta, v_theta, q_d0, e_q, q_c_dot, theta_c, theta_c_dot,
         q_c)``.
         """
         u0, k1, k2 = self._u0, self._k1, self._k2
         zd_dot, zd_ddot = ref.z_d_dot, ref.z_d_ddot
-        theta_d0 = (-zd_dot + (k1 + l1) * e_z + l2 * s1) / u0            # (3.4)
+        theta_d0 = (-zd_dot + (k1 + l1) * e_z + l2 * s1 + d_hat) / u0    # (3.4) + bias
         theta_d = _clip(theta_d0, self._theta_max)
         if not self._filter:
             ez_dot = z_dot - zd_dot
@@ -193,9 +197,9 @@ class BacksteppingKinematics:
                 th_dot = th_ddot = 0.0
             else:
                 th_dot = (-zd_ddot + dl1 * e_z + (k1 + l1) * ez_dot + dl2 * s1
-                          + l2 * s1_dot) / u0
+                          + l2 * s1_dot + dd) / u0
                 th_ddot = (-zd3 + 2.0 * dl1 * ez_dot + (k1 + l1) * ez_ddot
-                           + 2.0 * dl2 * s1_dot + l2 * s1_ddot) / u0
+                           + 2.0 * dl2 * s1_dot + l2 * s1_ddot + g_d * ez_dot) / u0
             e_th = theta - theta_d
             q_d0 = u0 * e_z - k2 * e_th + th_dot                          # (3.9)
             q_c_dot = u0 * ez_dot - k2 * (q - th_dot) + th_ddot
@@ -276,6 +280,11 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         self._sat_mode = v['saturation_adaptation']
         self._proj = bool(v['projection'])
         self._l_max, self._w_max = v['adapt.L_max'], v['w.max_norm']
+        self._zf_on, self._zf_w = bool(v['z_filter.enabled']), v['z_filter.omega']
+        self._d_g, self._d_a = v['bias.gamma'], v['bias.alpha']
+        self._d0, self._d_max = v['bias.init'], v['bias.max']
+        if hasattr(self, '_d_hat'):
+            self._d_hat = _clip(self._d_hat, self._d_max)
 
     def reset(self) -> None:
         """Restart from the initial estimates L0, rho0, W0 and empty filters."""
@@ -283,9 +292,12 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         self._l = list(self._l0)
         self._rho = self._rho0
         self._w[:] = self._w0
+        self._d_hat = self._d0
+        self._z_f = 0.0
+        self._zdot_prev = 0.0
 
     def _scalar_keys(self) -> tuple[str, ...]:
-        return super()._scalar_keys() + ('_rho',)
+        return super()._scalar_keys() + ('_rho', '_d_hat', '_z_f', '_zdot_prev')
 
     def get_state(self) -> dict:
         """Return a deep copy of every estimate and filter state."""
@@ -310,6 +322,7 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         check_finite(state, ref, dt)
         eta, nu = state.eta, state.nu
         z, roll, theta = float(eta[2]), float(eta[3]), float(eta[4])
+        z_dot = float(state.z_dot)
         q = float(nu[4])
         self._update_accel(nu, dt)
         l1, l2, l3, l4, l5 = self._l
@@ -318,14 +331,26 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         l10, l20, l30, l40, l50 = self._l0
         sg = self._sgn                               # -1: corrected leakage (erratum 3)
         sig1 = self._sig1
+        e_z_meas = z - ref.z_d
+        if self._zf_on:                  # complementary depth filter (trapezoidal z')
+            if self._init:
+                zp = self._z_f + 0.5 * dt * (self._zdot_prev + z_dot)
+                a = self._zf_w * dt / (1.0 + self._zf_w * dt)
+                self._z_f = zp + a * (z - zp)
+            else:
+                self._z_f = z
+            z = self._z_f
+        self._zdot_prev = z_dot
         e_z = z - ref.z_d
         s1 = math.tanh(e_z / sig1)
         v_z = e_z - self._xi_z
         dl1 = g1 * (v_z * e_z + sg * a1 * (l1 - l10))                      # (3.3)
         dl2 = g2 * (v_z * s1 + sg * a2 * (l2 - l20))
+        d_hat = self._d_hat
+        dd = self._d_g * (v_z - self._d_a * (d_hat - self._d0))           # heave bias
         (theta_d0, e_th, v_th, q_d0, e_q, q_c_dot, th_c, th_c_dot,
-         q_c) = self._kinematics(z, theta, q, float(state.z_dot), ref, dt, l1, l2, dl1, dl2,
-                                 e_z, s1, sig1)
+         q_c) = self._kinematics(z, theta, q, z_dot, ref, dt, l1, l2, dl1, dl2,
+                                 e_z, s1, sig1, d_hat, dd, self._d_g)
         v_q = e_q - self._xi_q
         phi = self.basis.evaluate(roll, theta, nu, self._nu_dot)
         w_phi = float(self._w @ phi)
@@ -348,6 +373,9 @@ class AdaptiveBackstepping(BacksteppingKinematics):
             if not self._use_rho:
                 l4 += dt * g4 * (v_q * q_c_dot * t2 + sg * a4 * (l4 - l40))  # erratum 4
             l5 += dt * g5 * (v_q * t3 + sg * a5 * (l5 - l50))
+            if self._d_g > 0.0 and (self._comp or abs(theta_d0) <= self._theta_max
+                                    or dd * theta_d0 < 0.0):
+                self._d_hat = _clip(d_hat + dt * dd, self._d_max)          # anti-windup
             if self._use_rho:
                 rho = self._rho - dt * self._rho_g * (v_q * q_c_dot + self._rho_a
                                                       * (self._rho - self._rho0))
@@ -380,10 +408,10 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         xi = (self._xi_z, self._xi_th, self._xi_q)
         self._compensate(dt, theta_d0, q_d0, dtau, self._rho0)
         l_now = self._l
-        self._last = (e_z, e_th, e_q, th_c, q_c, th_c_dot, q_c_dot, l_now[0], l_now[1],
+        self._last = (e_z_meas, e_th, e_q, th_c, q_c, th_c_dot, q_c_dot, l_now[0], l_now[1],
                       l_now[2], l_now[3], l_now[4], self._rho,
                       math.sqrt(float(self._w @ self._w)), w_phi, tau, tau_cmd,
                       float(saturated), float(adapting), xi[0], xi[1], xi[2],
-                      *self._w.take(_TRACKED_IDX).tolist())
+                      *self._w.take(_TRACKED_IDX).tolist(), e_z, self._d_hat)
         self._finish(ref.z_d_ddot, tau_cmd)
         return tau_cmd

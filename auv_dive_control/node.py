@@ -92,7 +92,8 @@ class ControllerNode(Node):
         law_param = NodeParam(law_spec.name, law_spec.default, str, law_spec.description,
                               choices=LAWS, read_only=True)
         self.node_params = ParameterSet(self, (law_param,) + NODE_PARAMS,
-                                        check_all=self._check_node)
+                                        check_all=self._check_node,
+                                        on_change=self._apply_node)
         self.law = self.node_params['law']
         self.law_params = ParameterSet(self, schema(self.law)[1:], check_all=self._check_law,
                                        on_change=self._apply_law)
@@ -155,6 +156,16 @@ class ControllerNode(Node):
         except ValueError as exc:
             return str(exc)
         return None
+
+    def _apply_node(self, values: dict[str, Any]) -> None:
+        self._sinusoid = SinusoidReference(values['reference.mean'],
+                                           values['reference.amplitude'],
+                                           values['reference.omega'])
+        if (self._prefilter is not None
+                and values['reference.prefilter_omega'] != self._prefilter.omega):
+            old = self._prefilter
+            self._prefilter = ReferencePrefilter(values['reference.prefilter_omega'])
+            self._prefilter.set_state(old.get_state())
 
     def _law_values(self, values: dict[str, Any]) -> dict[str, Any]:
         out = {'law': self.law}

@@ -173,6 +173,20 @@ _ADAPTIVE = (
               '||W_hat - W0|| <= w.max_norm'),
     _pos('adapt.L_max', 100.0, 'projection bound of every L_hat'),
     _pos('w.max_norm', 100.0, 'projection bound of ||W_hat - W0||'),
+    ParamSpec('z_filter.enabled', False, bool,
+              "complementary depth filter: the law uses z_f, z_f' = z' + "
+              "z_filter.omega (z - z_f) (measured depth rate z'), instead of the raw "
+              "measured depth (false = the paper)"),
+    _pos('z_filter.omega', 0.5,
+         'crossover of the complementary depth filter: depth-sensor noise above it is '
+         "attenuated, the measured depth rate z' is trusted there", 'rad/s'),
+    _nonneg('bias.gamma', 0.0,
+            "adaptive heave-bias estimate d_hat in theta_d = [... + d_hat]/u0 (integral "
+            "action on W - B, fin lift, dfz): d_hat' = bias.gamma [e_z - bias.alpha "
+            "(d_hat - bias.init)]; 0 = off (the paper)", '1/s^2'),
+    _nonneg('bias.alpha', 0.01, 'leakage of d_hat towards bias.init', 'm'),
+    _f('bias.init', 0.0, 'initial estimate and leakage target of d_hat', 'm/s'),
+    _pos('bias.max', 0.5, 'projection bound abs(d_hat) <= bias.max (anti-windup)', 'm/s'),
 )
 
 _NOMINAL_MODEL = (
@@ -207,7 +221,7 @@ _ROBUST_DEFAULTS: dict[str, Any] = {
     'adapt.gamma': [0.05, 0.05, 0.5, 0.02, 0.5], 'adapt.alpha': [0.05] * 5,
     'w.gamma': 0.02, 'w.leak': 0.05, 'gain_term': 'rho',
     'saturation_adaptation': 'freeze', 'projection': True, 'adapt.L_max': 20.0,
-    'w.max_norm': 50.0,
+    'w.max_norm': 50.0, 'z_filter.enabled': True, 'bias.gamma': 0.05,
 }
 _BACKSTEPPING_DEFAULTS: dict[str, Any] = {
     'k1': 0.6, 'k2': 1.5, 'k3': 20.0, 'derivatives': 'filter', 'compensated': True,
@@ -363,6 +377,10 @@ def _cross_checks(law: str, v: dict[str, Any]) -> None:
                 raise ParameterError(msg)
         if v['rho.min'] >= v['rho.max']:
             msg = f"rho.min must be < rho.max, got {v['rho.min']} >= {v['rho.max']}"
+            raise ParameterError(msg)
+        if abs(v['bias.init']) > v['bias.max']:
+            msg = (f"bias.init must lie in [-bias.max, bias.max] = [{-v['bias.max']}, "
+                   f"{v['bias.max']}] m/s, got {v['bias.init']}")
             raise ParameterError(msg)
         if not v['rho.min'] <= v['rho.init'] <= v['rho.max']:
             msg = (f"rho.init must lie in [rho.min, rho.max] = [{v['rho.min']}, "

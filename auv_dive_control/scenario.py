@@ -22,6 +22,7 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.reference import Reference, SinusoidReference
 from auv_dive_control.runlog import RunLog, RunLogBuilder
 from auv_dive_control.state import VehicleState
+from auv_dive_interfaces.frames import body_velocity_over_ground
 
 __all__ = ['ScenarioConfig', 'load_scenario', 'run_scenario', 'Diving3Plant',
            'make_plant', 'perturbed_vehicle', 'measurement_to_state',
@@ -246,10 +247,18 @@ def make_plant(cfg: ScenarioConfig, vehicle: Any = None) -> Any:
 
 
 def measurement_to_state(meas: Any) -> VehicleState:
-    """Convert a :class:`auv_dive_sim.plant.Measurement` to the controller's VehicleState."""
-    return VehicleState(float(meas.t), np.asarray(meas.eta, dtype=float),
-                        np.asarray(meas.nu, dtype=float), float(meas.z_dot),
-                        float(meas.pitch_torque))
+    """
+    Convert a :class:`auv_dive_sim.plant.Measurement` to the controller's VehicleState.
+
+    The body velocity is the velocity over ground, as a navigation filter (and the
+    simulator's ``odom`` twist) reports it: it carries the exogenous depth rate dfz,
+    so ``(R nu)_z = z_dot``. The headless loop and the DDS loop thus feed the law the
+    same state.
+    """
+    eta = np.asarray(meas.eta, dtype=float)
+    return VehicleState(float(meas.t), eta,
+                        body_velocity_over_ground(eta, meas.nu, float(meas.z_dot)),
+                        float(meas.z_dot), float(meas.pitch_torque))
 
 
 # -- runner ---------------------------------------------------------------------------

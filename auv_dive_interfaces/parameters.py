@@ -142,10 +142,11 @@ class ParameterSet:
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         merged = dict(self.values)
-        for p in params:
-            spec = self._specs.get(p.name)
-            if spec is None:
-                continue   # not ours (use_sim_time, another schema)
+        ours = [p for p in params if p.name in self._specs]
+        if not ours:
+            return SetParametersResult(successful=True)   # use_sim_time, another schema
+        for p in ours:
+            spec = self._specs[p.name]
             value = _plain(p.value)
             err = check_value(spec, value)
             if err:

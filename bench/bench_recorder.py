@@ -2,7 +2,7 @@
 
 Prints:
 - recorder: Odometry messages per second sustained with zero loss, publisher in another
-  process (reliable, keep-last 1000), recorder = ``python -m auv_dive_bag.recorder``;
+  process (reliable, keep-last 10000), recorder = ``python -m auv_dive_bag.recorder``;
   each rate runs for --seconds s; loss = published - recorded (and content checked).
 - controller replay and report from a bag: simulated seconds per wall second.
 
@@ -33,7 +33,7 @@ def publish(rate: float, seconds: float, out: str) -> None:
     rclpy.init()
     node = rclpy.create_node('bench_publisher')
     pub = node.create_publisher(Odometry, 'odom', QoSProfile(
-        depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        depth=10000, reliability=ReliabilityPolicy.RELIABLE))
     end = time.monotonic() + 10.0
     while pub.get_subscription_count() == 0 and time.monotonic() < end:
         time.sleep(0.02)

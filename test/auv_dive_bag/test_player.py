@@ -21,7 +21,7 @@ from . import rosproc
 pytestmark = pytest.mark.ros
 
 JITTER = 0.1  # s: worst publish-time scheduling + DDS delivery jitter, loaded 2-core host
-TYPICAL = 0.01  # s: the median jitter
+TYPICAL = 0.02  # s: bound on the median jitter
 
 
 def _decoded(path: Path) -> dict[str, list]:

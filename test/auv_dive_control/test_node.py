@@ -79,6 +79,10 @@ def test_params_file_and_live_updates(config_dir: Path, tmp_path: Path,
             # A valid gain change is applied live.
             assert probe.set_parameters(NODE, {'k1': 0.9})[0].successful
             assert probe.get_parameters(NODE, ['k1']) == [0.9]
+            assert probe.set_parameters(NODE, {'reference.mean': 12.0})[0].successful
+            assert not probe.set_parameters(NODE, {'reference.amplitude': -1.0})[0].successful
+            assert probe.get_parameters(NODE, ['reference.mean', 'reference.amplitude']) == [
+                12.0, 3.0]
     finally:
         assert proc.stop() == 0, proc.output()
     assert 'parameters updated' in proc.output()
@@ -182,3 +186,37 @@ def test_safe_state_free_running_commands_zero(config_dir: Path, tmp_path: Path,
             assert tail == [0.0] * 5      # the timer keeps commanding zero torque
         finally:
             assert proc.stop() == 0, proc.output()
+
+
+def test_depth_reference_from_topic_through_prefilter(config_dir: Path, tmp_path: Path,
+                                                      ros_env: dict) -> None:
+    from std_msgs.msg import Float64
+    w = 0.5
+    extra = _params_file(tmp_path, '    lockstep: true\n    state_timeout: 5.0\n'
+                                   '    reference.mode: topic\n'
+                                   f'    reference.prefilter_omega: {w}\n')
+    with Probe() as probe:
+        cmds = probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
+        ints = probe.record(topics.CONTROLLER_INTERNALS, Float64MultiArray, qos.INTERNALS)
+        pub = probe.publisher(topics.ODOM, Odometry, qos.STATE)
+        ref_pub = probe.publisher(topics.REFERENCE_DEPTH, Float64, qos.REFERENCE)
+        proc = _start(config_dir, tmp_path, ros_env, extra)
+        try:
+            assert probe.wait_for(lambda: pub.get_subscription_count() > 0 and probe.
+                                  publishers_matched(topics.CMD_PITCH_TORQUE) > 0 and
+                                  ref_pub.get_subscription_count() > 0, 30), proc.output()
+            ref_pub.publish(Float64(data=13.0))
+            time.sleep(0.3)
+            for k in range(1, 101):
+                pub.publish(_state(0.02 * k, z=10.0))
+                assert probe.wait_for(lambda: len(cmds) >= k, 10), proc.output()
+            probe.wait_for(lambda: len(ints) >= 100, 5)
+        finally:
+            assert proc.stop() == 0, proc.output()
+    rows = [cv.labelled_array_to_dict(m) for m in probe.messages(topics.CONTROLLER_INTERNALS)]
+    z_d = np.array([r['z_d'] for r in rows])
+    # Analytic step response of w^3/(s+w)^3 from rest at 10 m towards 13 m (exact at the
+    # samples: the prefilter is a zero-order-hold discretisation of a constant input).
+    tk = 0.02 * np.arange(1, 101)
+    expected = 10.0 + 3.0 * (1.0 - np.exp(-w * tk) * (1.0 + w * tk + (w * tk) ** 2 / 2))
+    np.testing.assert_allclose(z_d, expected, rtol=0, atol=1e-9)

@@ -25,28 +25,21 @@ from auv_dive_interfaces.processes import start_node
 pytestmark = pytest.mark.ros
 
 
-def _over_ground_state(meas) -> VehicleState:
-    """The controller's view through the ROS edge (Odometry twist = velocity over ground).
-
-    Independent of conversions.py: nu_ground = nu + R^T [0, 0, z_dot - (R nu)_z].
-    """
-    phi, theta, psi = meas.eta[3:6]
-    cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    row = np.array([-st, ct * sf, ct * cf])            # third row of R_ned_frd
-    nu = np.array(meas.nu, dtype=float)
-    nu[:3] += row * (meas.z_dot - row @ nu[:3])
-    return VehicleState(float(meas.t), np.array(meas.eta, dtype=float), nu,
-                        float(meas.z_dot), float(meas.pitch_torque))
+def _raw_velocity_state(meas) -> VehicleState:
+    """The state with the core's nu, which lacks the exogenous dfz part of z'."""
+    return VehicleState(float(meas.t), np.array(meas.eta, dtype=float),
+                        np.array(meas.nu, dtype=float), float(meas.z_dot),
+                        float(meas.pitch_torque))
 
 
 def _start_loop(tmp_path: Path, ros_env: dict, config_dir: Path, cfg, sim_extra=None,
-                wait=None):
+                wait=None, ctl_wait=None):
     sim = bringup.sim_parameters(cfg, lockstep=True, exit_at_end=True,
                                  wait_for=wait or ['odom:2', 'fins'])
     sim.update(sim_extra or {})
     sim_file = bringup.write_params_file(tmp_path / 'sim.yaml', topics.SIMULATOR_NODE, sim)
     ctl = bringup.controller_node_parameters(cfg, lockstep=True,
-                                             wait_for=['cmd/pitch_torque:2'])
+                                             wait_for=ctl_wait or ['cmd/pitch_torque:2'])
     ctl_file = bringup.write_params_file(tmp_path / 'ctl.yaml', topics.CONTROLLER_NODE, ctl)
     controller = start_node('controller', 'auv_dive_control.node',
                             ['--params-file', str(config_dir / 'controller_robust.yaml'),
@@ -81,7 +74,6 @@ def test_lockstep_dds_loop_reproduces_headless_runner(tmp_path: Path, ros_env: d
     z_dds = np.array([cv.odometry_to_state_fields(m).eta[2] for _, m in odom])[:n]
     # Headless: same Plant stepping and controller step sequence, with the state as the
     # ROS edge defines it (velocity over ground, which carries the exogenous dfz).
-    monkeypatch.setattr(headless, 'measurement_to_state', _over_ground_state)
     params = validate(load_params_file(config_dir / 'controller_robust.yaml'),
                       strict_types=True)
     log = headless.run_scenario(make_controller(params), cfg)
@@ -90,8 +82,8 @@ def test_lockstep_dds_loop_reproduces_headless_runner(tmp_path: Path, ros_env: d
     np.testing.assert_allclose(z_dds, log.columns['z'], rtol=0, atol=1e-9)
     np.testing.assert_allclose(tau_dds, log.columns['tau_cmd'], rtol=0, atol=1e-8)
     assert np.max(np.abs(tau_dds)) > 0.5          # the loop did something
-    # The comparison is sensitive: the unpatched runner (nu without the dfz part) differs.
-    monkeypatch.undo()
+    # The comparison is sensitive: a runner fed nu without the dfz part differs.
+    monkeypatch.setattr(headless, 'measurement_to_state', _raw_velocity_state)
     raw = headless.run_scenario(make_controller(params), cfg)
     assert np.max(np.abs(raw.columns['tau_cmd'] - tau_dds)) > 1e-6
 
@@ -107,7 +99,7 @@ def test_killing_the_controller_leaves_the_simulator_running_neutral(
             tmp_path, ros_env, config_dir, cfg,
             sim_extra={'command_timeout': 0.3, 'exit_at_end': False,
                        'fin_time_constant': 0.0, 'fin_rate_limit': 10.0},
-            wait=['odom:2', 'fins', 'diagnostics'])
+            wait=['odom:2', 'fins', 'diagnostics'], ctl_wait=['cmd/pitch_torque'])
         try:
             assert probe.wait_for(lambda: len(odom) > 500, 60), simulator.output()
             assert any(abs(cv.joint_state_to_fins(m)[0]) > 1e-3 for _, m in fins[-100:])

@@ -65,7 +65,7 @@ def test_lockstep_one_state_per_command_and_frames(config_dir: Path, tmp_path: P
     extra = _params(tmp_path, '    lockstep: true\n    duration: 4.0\n    exit_at_end: true\n'
                               '    initial_eta: [1.0, 2.0, 12.0, 0.0, 0.05, 0.3]\n'
                               '    wait_for_subscribers: ["odom", "odom_ned", "diving_state",'
-                              ' "sim/truth", "fins"]\n')
+                              ' "fins"]\n')
     with Probe() as probe:
         sent: list[int] = []
         pub = probe.publisher(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
@@ -138,3 +138,25 @@ def test_lockstep_command_timeout_goes_neutral(config_dir: Path, tmp_path: Path,
             assert not res[0].successful     # read-only while running
         finally:
             assert proc.stop() == 0, proc.output()
+
+
+def test_direct_fin_command_wins(config_dir: Path, tmp_path: Path, ros_env: dict) -> None:
+    extra = _params(tmp_path, '    lockstep: true\n    duration: 1.0\n    exit_at_end: true\n'
+                              '    actuator_mode: fins\n    fin_time_constant: 0.0\n'
+                              '    fin_rate_limit: 10.0\n'
+                              '    wait_for_subscribers: ["odom", "fins"]\n')
+    with Probe() as probe:
+        pub = probe.publisher(topics.CMD_FINS, JointState, qos.COMMAND)
+
+        def on_odom(msg: Odometry) -> None:
+            cmd = cv.fins_to_joint_state(0.0, 0.1, -0.05)
+            cmd.header.stamp = msg.header.stamp
+            pub.publish(cmd)
+        probe.record(topics.ODOM, Odometry, qos.STATE, on_odom)
+        fins = probe.record(topics.FINS, JointState, qos.STATE)
+        proc = _start(config_dir, tmp_path, ros_env, extra)
+        assert proc.wait(60) == 0, proc.output()
+        probe.wait_for(lambda: len(fins) >= 51, 5)
+    # Rate limit 10 rad/s at dt 0.01 s: 0.1 rad reached within one period and held.
+    assert cv.joint_state_to_fins(fins[-1][1]) == pytest.approx((0.1, -0.05), abs=1e-12)
+    assert len(fins) == 51

@@ -1,0 +1,169 @@
+"""Batch laws: one batch step equals n scalar steps (same params, different plants)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auv_dive_control.basis import phi_reference
+from auv_dive_control.batch_laws import BatchBasis, make_batch_controller
+from auv_dive_control.laws import make_controller
+from auv_dive_control.params import defaults, validate
+from auv_dive_control.reference import Reference, SinusoidReference
+from auv_dive_control.state import VehicleState
+
+N = 6
+STEPS = 400
+DT = 0.02
+
+# (law, changes): the shipped variants plus every branch of the adaptive law's options.
+CONFIGS = [
+    ('robust', {}),
+    ('paper', {}),
+    ('robust', {'derivatives': 'nominal'}),
+    ('robust', {'saturation_adaptation': 'compensate'}),
+    ('robust', {'saturation_adaptation': 'none', 'w.init': 0.01}),
+    ('robust', {'gain_term': 'L4', 'w.max_norm': 0.05, 'adapt.L_max': 0.02,
+                'w.gamma': 2.0}),
+    ('robust', {'compensated': False, 'accel_tau': 0.0}),
+    ('paper', {'derivatives': 'filter', 'tau_max': 3.5, 'adapt.leakage_sign': 1}),
+    ('paper', {'theta_max': 0.1, 'q_max': 0.05}),
+    ('backstepping', {}),
+    ('backstepping', {'derivatives': 'nominal', 'q_max': 0.05}),
+    ('backstepping', {'compensated': False}),
+    ('pid', {}),
+    ('pid', {'feedforward': False, 'theta_max': 0.05, 'tau_max': 0.5}),
+    ('pid', {'ki_z': 0.0, 'ki_theta': 0.0}),
+]
+
+
+def _states(seed: int, n: int, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                     np.ndarray]:
+    """Random but smooth trajectories (random walks) wide enough to hit every clip."""
+    rng = np.random.default_rng(seed)
+    eta = np.zeros((steps, 6, n))
+    nu = np.zeros((steps, 6, n))
+    eta[0] = rng.normal(0.0, 1.0, (6, n)) * np.array([[5, 5, 3, 0.2, 0.3, 1]]).T
+    eta[0, 2] += 10.0
+    nu[0] = rng.normal(0.0, 1.0, (6, n)) * np.array([[0.2, 0.1, 0.1, 0.05, 0.1, 0.05]]).T
+    nu[0, 0] += 1.54
+    step_eta = np.array([[0.03, 0.03, 0.05, 0.005, 0.01, 0.01]]).T
+    step_nu = np.array([[0.01, 0.01, 0.01, 0.005, 0.01, 0.005]]).T
+    for k in range(1, steps):
+        eta[k] = eta[k - 1] + step_eta * rng.standard_normal((6, n))
+        nu[k] = nu[k - 1] + step_nu * rng.standard_normal((6, n))
+    z_dot = -1.54 * eta[:, 4] + 0.3 * rng.standard_normal((steps, n))
+    tau_ach = rng.normal(0.0, 2.0, (steps, n))
+    return eta, nu, z_dot, tau_ach
+
+
+def _compare(law: str, changes: dict, seed: int, refs_per_plant: bool = False,
+             freeze_at: int | None = None) -> None:
+    """Step a batch and N scalar laws on the same inputs; compare torques and internals."""
+    params = validate({**defaults(law), **changes})
+    scalars = [make_controller(params) for _ in range(N)]
+    batch = make_batch_controller(params, N)
+    assert batch.internal_names == scalars[0].internal_names
+    eta, nu, z_dot, tau_ach = _states(seed, N, STEPS)
+    ref_fn = SinusoidReference()
+    offsets = np.linspace(0.0, 5.0, N) if refs_per_plant else np.zeros(N)
+    for k in range(STEPS):
+        if freeze_at is not None and k == freeze_at:
+            batch.freeze(True)
+            for c in scalars:
+                c.freeze(True)
+        t = k * DT
+        refs = [ref_fn(t + o) for o in offsets]
+        if refs_per_plant:
+            ref = Reference(*(np.array([r[j] for r in refs]) for j in range(3)))
+        else:
+            ref = refs[0]
+        tau_b = batch.step(eta[k], nu[k], z_dot[k], ref, DT, tau_ach[k])
+        ints_b = batch.internals()
+        for i, c in enumerate(scalars):
+            st = VehicleState(t, eta[k, :, i].copy(), nu[k, :, i].copy(), float(z_dot[k, i]),
+                              float(tau_ach[k, i]))
+            tau_s = c.step(st, refs[i], DT)
+            np.testing.assert_allclose(tau_b[i], tau_s, rtol=1e-10, atol=1e-13,
+                                       err_msg=f'{law} {changes} step {k} plant {i}')
+            np.testing.assert_allclose(ints_b[:, i], c.internals(), rtol=1e-10, atol=1e-13,
+                                       err_msg=f'{law} {changes} step {k} plant {i}')
+    if hasattr(batch, 'W_hat'):
+        for i, c in enumerate(scalars):
+            np.testing.assert_allclose(batch.W_hat[:, i], c.W_hat, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize('case', range(len(CONFIGS)))
+def test_batch_step_equals_scalar_step(case: int) -> None:
+    law, changes = CONFIGS[case]
+    _compare(law, changes, seed=100 + case)
+
+
+def test_batch_exercises_the_branches() -> None:
+    """The random states really hit saturation, projection and the pitch/rate clips."""
+    params = validate({**defaults('robust'), 'gain_term': 'L4', 'w.max_norm': 0.05,
+                       'adapt.L_max': 0.02, 'w.gamma': 2.0})
+    batch = make_batch_controller(params, N)
+    eta, nu, z_dot, tau_ach = _states(3, N, STEPS)
+    ref_fn = SinusoidReference()
+    seen = {'saturated': 0, 'not_saturated': 0, 'w_at_bound': 0, 'qd_clipped': 0}
+    for k in range(STEPS):
+        batch.step(eta[k], nu[k], z_dot[k], ref_fn(k * DT), DT, tau_ach[k])
+        sat = batch.internal('saturated')
+        seen['saturated'] += int(np.sum(sat > 0.5))
+        seen['not_saturated'] += int(np.sum(sat < 0.5))
+        seen['w_at_bound'] += int(np.sum(np.isclose(batch.internal('W_norm'), 0.05)))
+        seen['qd_clipped'] += int(np.sum(np.isclose(np.abs(batch.internal('q_d')), 0.2)))
+    assert all(v > 0 for v in seen.values()), seen
+
+
+def test_per_plant_references_and_freeze() -> None:
+    _compare('robust', {}, seed=5, refs_per_plant=True, freeze_at=150)
+    _compare('pid', {}, seed=6, refs_per_plant=True, freeze_at=150)
+    _compare('backstepping', {'derivatives': 'nominal'}, seed=7, refs_per_plant=True)
+
+
+def test_reset_restarts_from_initial_estimates() -> None:
+    params = validate({**defaults('robust'), 'w.init': 0.02})
+    batch = make_batch_controller(params, N)
+    eta, nu, z_dot, tau_ach = _states(1, N, 50)
+    ref = SinusoidReference()
+    first = [batch.step(eta[k], nu[k], z_dot[k], ref(k * DT), DT, tau_ach[k]).copy()
+             for k in range(50)]
+    batch.reset()
+    np.testing.assert_array_equal(batch.W_hat, 0.02)
+    again = [batch.step(eta[k], nu[k], z_dot[k], ref(k * DT), DT, tau_ach[k]).copy()
+             for k in range(50)]
+    np.testing.assert_array_equal(np.array(first), np.array(again))
+
+
+def test_batch_basis_equals_kron_basis() -> None:
+    rng = np.random.default_rng(2)
+    roll, pitch = rng.normal(0, 0.3, N), rng.normal(0, 0.3, N)
+    nu, nu_dot = rng.normal(0, 1, (6, N)), rng.normal(0, 1, (6, N))
+    phi = BatchBasis(N).evaluate(roll, pitch, nu, nu_dot)
+    for i in range(N):
+        np.testing.assert_allclose(phi[:, i], phi_reference(roll[i], pitch[i], nu[:, i],
+                                                            nu_dot[:, i]), rtol=1e-15)
+
+
+def test_bad_input_named_and_state_untouched() -> None:
+    params = validate(defaults('robust'))
+    batch = make_batch_controller(params, N)
+    eta, nu, z_dot, tau_ach = _states(4, N, 3)
+    ref = SinusoidReference()(0.0)
+    batch.step(eta[0], nu[0], z_dot[0], ref, DT)
+    before = batch.W_hat, batch.L_hat, batch.internals()
+    bad = nu[1].copy()
+    bad[4, 3] = np.nan
+    with pytest.raises(ValueError, match=r'nu is not finite \(first at index \(4, 3\)\)'):
+        batch.step(eta[1], bad, z_dot[1], ref, DT)
+    with pytest.raises(ValueError, match='dt must be > 0'):
+        batch.step(eta[1], nu[1], z_dot[1], ref, 0.0)
+    with pytest.raises(ValueError, match=r'eta and nu must be \(6, 6\)'):
+        batch.step(eta[1][:, :3], nu[1], z_dot[1], ref, DT)
+    for a, b in zip(before, (batch.W_hat, batch.L_hat, batch.internals())):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match='no batch law'):
+        make_batch_controller(type(params)('nope', params.values), 2)
+    with pytest.raises(ValueError, match='n >= 1'):
+        make_batch_controller(params, 0)
