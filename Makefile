@@ -18,8 +18,12 @@ $(VENV)/.stamp: requirements.txt requirements-core.txt requirements-test.txt set
 
 setup: $(VENV)/.stamp
 
+RUN := $(OUT)/dive-$(shell date +%Y%m%d-%H%M%S)
+
 dive: setup
-	$(PY) -m auv_dive_interfaces.bringup --out $(OUT)
+	$(PY) -m auv_dive_interfaces.bringup --out $(RUN)
+	$(PY) -m auv_dive_control.scenario_cli --out $(RUN)/headless
+	@echo "dive: bag, plots and summary in $(RUN)"
 
 headless: setup
 	$(PY) -m auv_dive_control.scenario_cli --out $(OUT)/headless

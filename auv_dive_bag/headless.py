@@ -1,11 +1,20 @@
 """Record a lockstep closed-loop run offline (no DDS) into a bag with the nodes' topics.
 
 Each control instant t_k: the plant's measurement goes out as ``odom`` (ENU/FLU, built
-by ``auv_dive_interfaces.conversions.state_to_odometry``), the controller steps on the
-state read back from that message (as the controller node does) and its command goes out
-as ``cmd/pitch_torque`` stamped t_k, then ``controller/internals``, ``sim/truth`` and
-``clock``. Log time = sim time. Used by tests and benchmarks for replay and reports, and
-to make a bag of a headless run.
+by ``auv_dive_interfaces.conversions.state_to_odometry``: velocity over ground), ``fins``
+(achieved angles, ``effort[0]`` = achieved pitch moment) and ``sim/truth`` (labels
+``t, f_q, b, b_inv_f_q, dfz, tau``) as the simulator node publishes them; the
+controller steps on the state read back from the odom message with ``tau_achieved``
+None (the controller node's default) and its command goes out as ``cmd/pitch_torque``
+stamped t_k, then ``controller/internals`` with the node's layout (``t, z_d, z_d_dot,
+z_d_ddot, tau_cmd, safe`` then the law's names), and ``clock``. Log time = sim time.
+
+The law is the one the given controller file names; the plant is the scenario's (the
+paper scenario drives real stern planes, ``actuator_mode: fins``: there the ``paper``
+law diverges by design, use ``controller_robust.yaml`` for a run that tracks). The
+controller node's and simulator's parameter files (built as ``bringup`` builds them)
+are embedded too, so replay and report read the bag exactly as a bringup bag. Used by
+tests and benchmarks, and to make a bag of a headless run.
 """
 from __future__ import annotations
 
@@ -27,6 +36,8 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
         duration: override the scenario's duration, s.
         frame_id: frame of the pitch-torque command ('base_link' FLU or 'base_link_frd').
     """
+    import tempfile
+
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
@@ -34,8 +45,12 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
     from auv_dive_control.laws import make_controller
     from auv_dive_control.scenario import load_scenario, make_plant
     from auv_dive_control.state import VehicleState
+    from auv_dive_interfaces import bringup
     from auv_dive_interfaces import conversions as conv
+    from auv_dive_interfaces import topics
     from auv_dive_sim.plant import ActuatorCommand
+
+    from .report import NODE_LABELS
 
     cfg = load_scenario(scenario_file)
     if duration is not None:
@@ -46,14 +61,26 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
     plant = make_plant(cfg)
     ref_fn = cfg.reference()
     tc = cfg.control_period
-    config = run_config({'controller_params': controller_params_file,
-                         'scenario_file': scenario_file},
-                        {'scenario': Path(scenario_file).stem, 'recorder_node': 'headless'})
+    with tempfile.TemporaryDirectory() as tmp:
+        node_file = bringup.write_params_file(
+            Path(tmp) / 'controller_node.yaml', topics.CONTROLLER_NODE,
+            bringup.controller_node_parameters(cfg, lockstep=True))
+        sim_file = bringup.write_params_file(Path(tmp) / 'simulator.yaml',
+                                             topics.SIMULATOR_NODE,
+                                             bringup.sim_parameters(cfg, lockstep=True))
+        config = run_config({'controller_params': controller_params_file,
+                             'controller_node_params': node_file,
+                             'simulator_params': sim_file,
+                             'scenario_file': scenario_file},
+                            {'scenario': Path(scenario_file).stem,
+                             'recorder_node': 'headless'})
     qos = [qos_dict()]
+    labels = NODE_LABELS + tuple(controller.internal_names)
     n = int(round(cfg.duration / tc))
     with BagWriter(path, run_config=config) as w:
         c_clock = w.add_topic('/clock', 'rosgraph_msgs/msg/Clock', qos)
         c_odom = w.add_topic('/odom', 'nav_msgs/msg/Odometry', qos)
+        c_fins = w.add_topic('/fins', 'sensor_msgs/msg/JointState', qos)
         c_cmd = w.add_topic('/cmd/pitch_torque', 'geometry_msgs/msg/WrenchStamped', qos)
         c_int = w.add_topic('/controller/internals', 'std_msgs/msg/Float64MultiArray',
                             [qos_dict(depth=100)])
@@ -62,19 +89,42 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
             meas = plant.measure()
             t_ns = round(meas.t * 1e9)
             odom = conv.state_to_odometry(meas.t, meas.eta, meas.nu, meas.z_dot)
-            w.write(c_clock, t_ns, serialize_message(Clock(clock=odom.header.stamp)))
             w.write(c_odom, t_ns, serialize_message(odom))
-            f = conv.odometry_to_state_fields(odom)
-            state = VehicleState(f.t, f.eta, f.nu, f.z_dot)
-            tau = controller.step(state, ref_fn(f.t), tc)
-            w.write(c_cmd, t_ns, serialize_message(
-                conv.pitch_torque_to_wrench(tau, f.t, frame_id)))
-            w.write(c_int, t_ns, serialize_message(
-                conv.labelled_array(controller.internal_names, controller.internals())))
+            w.write(c_fins, t_ns, _fins_cdr(t_ns, meas.stern_plane, meas.rudder,
+                                            meas.pitch_torque))
+            w.write(c_clock, t_ns, serialize_message(Clock(clock=odom.header.stamp)))
             truth = plant.truth()
             w.write(c_truth, t_ns, serialize_message(conv.labelled_array(
-                ('t', 'f_q', 'b', 'b_inv_f_q', 'dfz'),
+                topics.SIM_TRUTH_LABELS,
                 [meas.t] + [truth.get(k, float('nan'))
-                            for k in ('f_q', 'b', 'b_inv_f_q', 'dfz')])))
+                            for k in ('f_q', 'b', 'b_inv_f_q', 'dfz', 'tau')])))
+            f = conv.odometry_to_state_fields(odom)
+            state = VehicleState(f.t, f.eta, f.nu, f.z_dot)
+            ref = ref_fn(f.t)
+            tau = controller.step(state, ref, tc)
+            w.write(c_cmd, t_ns, serialize_message(
+                conv.pitch_torque_to_wrench(tau, f.t, frame_id)))
+            values = [f.t, ref.z_d, ref.z_d_dot, ref.z_d_ddot, tau, 0.0]
+            w.write(c_int, t_ns, serialize_message(
+                conv.labelled_array(labels, values + controller.internals().tolist())))
             plant.step(tc, ActuatorCommand(pitch_torque=tau, speed=cfg.u0))
     return n
+
+
+def _fins_cdr(t_ns: int, stern_plane: float, rudder: float, moment: float) -> bytes:
+    """CDR of the simulator's ``fins`` JointState (rclpy's serialize_message pads it)."""
+    import numpy as np
+
+    from auv_dive_interfaces import topics
+
+    from .msgdefs import serialize, typestore
+
+    ts = typestore().types
+    header = ts['std_msgs/msg/Header'](
+        ts['builtin_interfaces/msg/Time'](t_ns // 1_000_000_000, t_ns % 1_000_000_000),
+        topics.FRAME_BASE_LINK_FRD)
+    msg = ts['sensor_msgs/msg/JointState'](
+        header, [topics.JOINT_STERN_PLANE, topics.JOINT_RUDDER],
+        np.array([stern_plane, rudder], dtype=np.float64), np.zeros(0, dtype=np.float64),
+        np.array([moment, 0.0], dtype=np.float64))
+    return serialize(msg, 'sensor_msgs/msg/JointState')

@@ -3,13 +3,24 @@
 The ``odom`` stream (simulator or a vehicle's nav filter) is converted with
 ``auv_dive_interfaces.conversions.odometry_to_state_fields`` (the controller node's own
 conversion), stepped through ``auv_dive_control.laws.make_controller`` built from the
-controller parameter file embedded in the bag, and each command is compared with the
+controller parameter files embedded in the bag, and each command is compared with the
 recorded ``cmd/pitch_torque`` stamped with the same state time (lockstep stamps the
 command with the state's ``t_k``). Nothing but the bag is needed.
 
-Reference: the scenario's sinusoid (4.2) from the embedded scenario file; when the bag
-holds ``reference/depth`` set-points they are fed through the controller's prefilter
-instead (``reference.source`` = 'topic'), as the controller node does.
+What the controller node does is mirrored step by step (auv_dive_control.node):
+
+* parameters: the law's file (``controller_params``) overlaid with the node-level file
+  (``controller_node_params``, as bringup embeds it: the second ``--params-file`` wins);
+* ``dt`` = 1 / ``rate_hz`` of the node file (else the scenario's control period);
+* reference: the node's ``reference.mode``: its sinusoid (``reference.mean``,
+  ``.amplitude``, ``.omega``), or the ``reference/depth`` set-points through the
+  prefilter (started at the first state's depth, stepped by ``dt``); without a node file
+  the embedded scenario's sinusoid;
+* ``tau_achieved``: None, or with ``use_achieved_torque`` the latest ``sim/truth`` ``tau``
+  recorded for an earlier state (lockstep: one period old);
+* safe state: a state that does not convert (NaN, unknown frame) or whose stamp does not
+  increase is answered with zero torque and freezes adaptation until the next good
+  state; a non-finite law output resets the law.
 """
 from __future__ import annotations
 
@@ -18,7 +29,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, NamedTuple
 
 import numpy as np
 
@@ -28,7 +39,9 @@ from .reader import Bag, open_bag
 ODOM = 'odom'
 CMD = 'cmd/pitch_torque'
 REFERENCE = 'reference/depth'
+TRUTH = 'sim/truth'
 CONTROLLER_NODE = 'auv_dive_controller'
+SIMULATOR_NODE = 'auv_dive_simulator'
 
 
 @dataclass
@@ -82,11 +95,25 @@ class ReplayResult:
                 f'(max |tau| {scale:.3g} N m); {self.speed:.0f}x real time')
 
 
-def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any]:
-    """Return the controller parameters: from ``path`` or the bag's embedded file.
+def _embedded(bag: Bag, key: str) -> dict[str, Any] | None:
+    """The node section of an embedded parameter file as a flat dict (None if absent)."""
+    from auv_dive_control import params as cparams
 
-    Node-only entries of the file (rate, lockstep, topics...) are dropped; the law's
-    schema validates the rest in ``make_controller``.
+    text = bag.run_config.get(key)
+    if not text:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        file = Path(tmp) / f'{key}.yaml'
+        file.write_text(text, encoding='utf8')
+        return _load(cparams, file)
+
+
+def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any]:
+    """Return the law's parameters: from ``path`` or the bag's embedded files.
+
+    Embedded: the law's file overlaid with the node-level file (the controller node gets
+    both, the node file last). Node-only entries (rate, lockstep, reference...) are
+    dropped; the law's schema validates the rest in ``make_controller``.
 
     Raises:
         ReplayError: no parameter file embedded and none given, or it does not parse.
@@ -94,15 +121,12 @@ def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any
     from auv_dive_control import params as cparams
 
     if path is None:
-        text = bag.run_config.get('controller_params')
-        if not text:
+        raw = _embedded(bag, 'controller_params')
+        if raw is None:
             msg = (f'bag {str(bag.path)!r} embeds no controller parameter file '
                    f'(record with controller_params_file:=...) and none was given')
             raise ReplayError(msg)
-        with tempfile.TemporaryDirectory() as tmp:
-            file = Path(tmp) / 'controller.yaml'
-            file.write_text(text, encoding='utf8')
-            raw = _load(cparams, file)
+        raw.update(_embedded(bag, 'controller_node_params') or {})
     else:
         raw = _load(cparams, Path(path))
     law = raw.get('law', 'robust')
@@ -115,16 +139,25 @@ def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any
 
 
 def node_parameters(bag: Bag) -> dict[str, Any]:
-    """All entries of the embedded controller file's node section (incl. node-only ones)."""
-    from auv_dive_control import params as cparams
+    """The controller node's parameters as embedded: law file overlaid with the node file.
 
-    text = bag.run_config.get('controller_params')
-    if not text:
-        return {}
-    with tempfile.TemporaryDirectory() as tmp:
-        file = Path(tmp) / 'controller.yaml'
-        file.write_text(text, encoding='utf8')
-        return _load(cparams, file)
+    Node-level entries missing from both take the node's defaults only when the node file
+    is embedded (``{}`` if no controller file is embedded at all).
+    """
+    raw = _embedded(bag, 'controller_params') or {}
+    node = _embedded(bag, 'controller_node_params')
+    if node is not None:
+        from auv_dive_control.node import NODE_PARAMS
+        merged = {p.name: p.default for p in NODE_PARAMS}
+        merged.update(raw)
+        merged.update(node)
+        return merged
+    return raw
+
+
+def has_node_parameters(bag: Bag) -> bool:
+    """True if the bag embeds the controller node's own parameter file."""
+    return bool(bag.run_config.get('controller_node_params'))
 
 
 def _load(cparams: Any, file: Path) -> dict[str, Any]:
@@ -152,6 +185,30 @@ def scenario(bag: Bag) -> Any | None:
             raise ReplayError(msg) from exc
 
 
+def simulator_parameters(bag: Bag) -> dict[str, Any]:
+    """The simulator's embedded parameter file as a flat dict ({} if not embedded)."""
+    import yaml
+
+    text = bag.run_config.get('simulator_params')
+    if not text:
+        return {}
+    try:
+        data = yaml.safe_load(text) or {}
+        section = data.get(SIMULATOR_NODE, data.get('/' + SIMULATOR_NODE, {}))
+        return dict(section.get('ros__parameters', {}))
+    except (yaml.YAMLError, AttributeError) as exc:
+        msg = f'embedded simulator parameters: {exc}'
+        raise ReplayError(msg) from exc
+
+
+def control_period(bag: Bag) -> float | None:
+    """The controller's period, s: node ``rate_hz`` if embedded, else the scenario's."""
+    if has_node_parameters(bag):
+        return 1.0 / float(node_parameters(bag)['rate_hz'])
+    cfg = scenario(bag)
+    return cfg.control_period if cfg is not None else None
+
+
 def states(bag: Bag, topic: str = ODOM) -> Iterable[tuple[int, Any]]:
     """Yield (log time ns, VehicleState) of every readable state message, in order."""
     from auv_dive_control.state import VehicleState
@@ -172,22 +229,53 @@ def recorded_commands(bag: Bag, topic: str = CMD) -> dict[int, float]:
             for _, m in bag.decoded([name])}
 
 
+class _State(NamedTuple):
+    log_time: int     # ns
+    stamp: int        # header stamp, ns
+    fields: Any       # conversions.StateFields, or None when it does not convert
+    error: str        # why it does not convert ('' if it does)
+
+
 def _read_streams(bag: Bag, state_topic: str, command_topic: str
-                  ) -> tuple[dict[int, float], list[tuple[int, Any]]]:
-    """Read states and commands in one pass over the bag."""
-    from auv_dive_control.state import VehicleState
+                  ) -> tuple[dict[int, float], list[_State]]:
+    """Read states and commands in one pass over the bag (bad states kept, flagged)."""
     from auv_dive_interfaces import conversions as conv
 
     names = bag.require([state_topic, command_topic])
     cmds: dict[int, float] = {}
-    logged: list[tuple[int, Any]] = []
+    logged: list[_State] = []
     for raw, msg in bag.decoded([names[state_topic], names[command_topic]]):
+        ns = conv.stamp_to_nanoseconds(msg.header.stamp)
         if raw.topic == names[state_topic]:
-            f = conv.odometry_to_state_fields(msg)
-            logged.append((raw.log_time, VehicleState(f.t, f.eta, f.nu, f.z_dot)))
+            try:
+                logged.append(_State(raw.log_time, ns, conv.odometry_to_state_fields(msg),
+                                     ''))
+            except conv.ConversionError as exc:
+                logged.append(_State(raw.log_time, ns, None, str(exc)))
         else:
-            cmds[conv.stamp_to_nanoseconds(msg.header.stamp)] = conv.wrench_to_pitch_torque(msg)
+            try:
+                cmds[ns] = conv.wrench_to_pitch_torque(msg)
+            except conv.ConversionError:
+                continue
     return cmds, logged
+
+
+def achieved_torques(bag: Bag) -> list[tuple[float, float]]:
+    """(t, tau) of ``sim/truth`` (label ``tau``, N m) in recording order ([] if absent)."""
+    from auv_dive_interfaces import conversions as conv
+
+    topic = bag.resolve(TRUTH)
+    out: list[tuple[float, float]] = []
+    if topic is None:
+        return out
+    for _, m in bag.decoded([topic]):
+        try:
+            d = conv.labelled_array_to_dict(m)
+        except conv.ConversionError:
+            continue
+        if 't' in d and 'tau' in d and math.isfinite(d['tau']):
+            out.append((d['t'], d['tau']))
+    return out
 
 
 def reference_function(bag: Bag, kind: str = 'auto') -> Callable[[float], Any]:
@@ -195,49 +283,67 @@ def reference_function(bag: Bag, kind: str = 'auto') -> Callable[[float], Any]:
 
     Args:
         kind: 'scenario' (embedded scenario's sinusoid, or the paper's default one),
-            'topic' (reference/depth set-points through the prefilter), 'auto' (topic if
-            the bag holds set-points, else scenario).
+            'topic' (reference/depth set-points through the prefilter), 'auto' (what the
+            embedded node file says: its sinusoid or the set-points; without a node file,
+            topic if the bag holds set-points, else scenario).
     """
     from auv_dive_control.reference import SinusoidReference
 
+    if kind not in ('auto', 'scenario', 'topic'):
+        msg = f"reference must be 'auto', 'scenario' or 'topic', got {kind!r}"
+        raise ReplayError(msg)
+    node = node_parameters(bag)
     has_topic = bag.resolve(REFERENCE) is not None and bag.topics[
         bag.resolve(REFERENCE)].count > 0
+    if kind == 'auto' and has_node_parameters(bag):
+        if node['reference.mode'] == 'sinusoid':
+            return SinusoidReference(float(node['reference.mean']),
+                                     float(node['reference.amplitude']),
+                                     float(node['reference.omega']))
+        kind = 'topic'
     if kind == 'topic' or (kind == 'auto' and has_topic):
-        name = bag.require([REFERENCE])[REFERENCE]
-        points = [(raw.log_time, float(m.data)) for raw, m in bag.decoded([name])]
-        node = node_parameters(bag)
-        omega = float(node.get('reference.omega', node.get('prefilter_omega', 0.1)))
-        return TopicReference(points, omega)
+        points: list[tuple[int, float]] = []
+        if has_topic:
+            name = bag.require([REFERENCE])[REFERENCE]
+            points = [(raw.log_time, float(m.data)) for raw, m in bag.decoded([name])
+                      if math.isfinite(float(m.data))]
+        omega = float(node.get('reference.prefilter_omega', 0.1))
+        return TopicReference(points, omega, control_period(bag) or 0.02)
     cfg = scenario(bag)
     return cfg.reference() if cfg is not None else SinusoidReference()
 
 
 class TopicReference:
-    """Depth set-points (log time ns, m) through the prefilter, stepped per state.
+    """Depth set-points (log time ns, m) through the prefilter, as the controller node does.
 
-    A set-point applies from the first state recorded after it (by log time); call
-    :meth:`at` with the state's time and log time, or the instance with ``t`` only
-    (then the latest set-point received so far by ``t`` is not known: the first is used).
+    The prefilter starts at the first state's depth; a set-point applies from the first
+    state recorded after it (by log time); before any set-point the target is the depth
+    of the first state; every call steps the filter by the control period ``dt``.
     """
 
-    def __init__(self, points: list[tuple[int, float]], omega: float) -> None:
+    def __init__(self, points: list[tuple[int, float]], omega: float, dt: float) -> None:
+        self.points = points
+        self.omega = float(omega)
+        self.dt = float(dt)
+        self.filter: Any = None
+        self._i = -1
+        self._hold: float | None = None
+
+    def at(self, t: float, log_time: int, z: float) -> Any:
+        """Reference for the state at t (s), logged at ``log_time`` (ns), at depth z (m)."""
         from auv_dive_control.reference import ReferencePrefilter
 
-        self.points = points
-        self.filter = ReferencePrefilter(omega, points[0][1])
-        self._i = 0
-        self._t: float | None = None
-
-    def at(self, t: float, log_time: int) -> Any:
-        """Return the reference at state time t (s) for a state logged at ``log_time`` (ns)."""
+        if self.filter is None:
+            self.filter = ReferencePrefilter(self.omega, z)
         while self._i + 1 < len(self.points) and self.points[self._i + 1][0] <= log_time:
             self._i += 1
-        dt = 0.0 if self._t is None else max(0.0, t - self._t)
-        self._t = t
-        return self.filter.step(self.points[self._i][1], dt)
+        if self._hold is None:
+            self._hold = z
+        target = self.points[self._i][1] if self._i >= 0 else self._hold
+        return self.filter.step(target, self.dt)
 
     def __call__(self, t: float) -> Any:
-        return self.at(t, -1)
+        return self.at(t, -1, self.points[0][1] if self.points else 0.0)
 
 
 def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = None,
@@ -248,18 +354,19 @@ def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = No
 
     Args:
         bag: bag path or an opened Bag.
-        params_file: controller params YAML to use instead of the embedded one.
+        params_file: controller params YAML to use instead of the embedded ones.
         reference: 'auto' | 'scenario' | 'topic' (see :func:`reference_function`) or a
             callable ``t -> Reference``.
         state_topic, command_topic: topic names (relative names match any namespace).
-        dt: control period passed to ``step``, s; default the embedded scenario's
-            1/control_rate_hz, else the median state interval.
+        dt: control period passed to ``step``, s; default the embedded node file's
+            1/rate_hz, else the scenario's, else the median state interval.
 
     Raises:
         MissingTopicsError: the bag lacks the state or command topic (named).
         ReplayError: no controller parameters, or they do not validate.
     """
     from auv_dive_control.laws import make_controller
+    from auv_dive_control.state import VehicleState
 
     bag = bag if isinstance(bag, Bag) else open_bag(bag)
     bag.require([state_topic, command_topic])
@@ -271,36 +378,61 @@ def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = No
         raise ReplayError(msg) from exc
     ref_fn = reference if callable(reference) else reference_function(bag, reference)
     cmds, logged = _read_streams(bag, state_topic, command_topic)
-    state_list = [s for _, s in logged]
+    if not any(s.fields is not None for s in logged):
+        raise MissingTopicsError(f'bag {str(bag.path)!r} has no readable {state_topic}',
+                                 [state_topic])
     if dt is None:
-        cfg = scenario(bag)
-        if cfg is not None:
-            dt = cfg.control_period
-        elif len(state_list) > 1:
-            dt = float(np.median(np.diff([s.t for s in state_list])))
-        else:
-            dt = 0.02
+        dt = control_period(bag)
+        if dt is None:
+            good = [s.fields.t for s in logged if s.fields is not None]
+            dt = float(np.median(np.diff(good))) if len(good) > 1 else 0.02
     if not (math.isfinite(dt) and dt > 0):
         msg = f'control period dt must be > 0 s, got {dt}'
         raise ReplayError(msg)
-    n = len(state_list)
+    if isinstance(ref_fn, TopicReference):
+        ref_fn.dt = dt
+    achieved = (achieved_torques(bag) if node_parameters(bag).get('use_achieved_torque')
+                else [])
+    n = len(logged)
     t = np.empty(n)
     tau = np.empty(n)
     rec = np.full(n, np.nan)
     names = tuple(controller.internal_names)
-    ints = np.empty((n, len(names)))
+    ints = np.full((n, len(names)), np.nan)
     start = time.perf_counter()
     at = ref_fn.at if isinstance(ref_fn, TopicReference) else None
-    for k, (log_time, s) in enumerate(logged):
-        t[k] = s.t
-        ref = at(s.t, log_time) if at is not None else ref_fn(s.t)
-        tau[k] = controller.step(s, ref, dt)
-        ints[k] = controller.internals()
-        got = cmds.get(round(s.t * 1e9))
+    last_ns: int | None = None
+    frozen = False
+    i_ach = 0
+    tau_ach: float | None = None
+    for k, s in enumerate(logged):
+        t[k] = s.stamp * 1e-9
+        got = cmds.get(s.stamp)
         if got is not None:
             rec[k] = got
+        f = s.fields
+        if f is None or (last_ns is not None and s.stamp <= last_ns):
+            # The node's safe state: zero torque, adaptation frozen (same stamp answered).
+            if not frozen:
+                controller.freeze(True)
+                frozen = True
+            tau[k] = 0.0
+            continue
+        last_ns = s.stamp
+        if frozen:
+            controller.freeze(False)
+            frozen = False
+        while i_ach < len(achieved) and achieved[i_ach][0] < f.t:
+            tau_ach = achieved[i_ach][1]
+            i_ach += 1
+        state = VehicleState(f.t, f.eta, f.nu, f.z_dot, tau_ach)
+        ref = at(f.t, s.log_time, float(f.eta[2])) if at is not None else ref_fn(f.t)
+        tau[k] = controller.step(state, ref, dt)
+        ints[k] = controller.internals()
+        if not (math.isfinite(tau[k]) and np.all(np.isfinite(ints[k]))):
+            controller.reset()
+            controller.freeze(True)
+            frozen = True
+            tau[k] = 0.0
     wall = time.perf_counter() - start
-    if n == 0:
-        raise MissingTopicsError(f'bag {str(bag.path)!r} has no readable {state_topic}',
-                                 [state_topic])
     return ReplayResult(str(params.get('law', 'robust')), t, tau, rec, n, wall, ints, names)

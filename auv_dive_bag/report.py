@@ -1,16 +1,28 @@
 """Run report from a bag: rebuild the run log from the topics, then metrics and plots.
 
-Rows are the control instants (``odom`` header stamps t_k). Columns come from:
-``odom`` (z, theta, q, z_dot, x, y, psi via the controller's own Odometry conversion),
-``cmd/pitch_torque`` (tau_cmd, matched by stamp), ``controller/internals`` (labelled;
-the k-th array belongs to the k-th command: the controller publishes both per step),
-``sim/truth`` (b_inv_f_q, matched by its ``t`` label), ``fins`` (stern_plane, by stamp)
-and the reference (z_d = z - e_z from the internals; z_d_dot from the embedded
-scenario's sinusoid). Metrics and plots are auv_dive_control's ``metrics``/``plots``;
-nothing is re-run.
+Rows are the control instants (``odom`` header stamps t_k); states at or after the
+simulator's ``duration`` (embedded ``simulator_params``) start no control period and are
+left out, as in the headless runner. Columns come from:
+
+* ``odom``: z, theta, q, z_dot, x, y, psi via the controller's own Odometry conversion;
+* ``cmd/pitch_torque``: tau_cmd, the command stamped t_k (lockstep), else the command
+  nearest in time within one control period (free-running: commands carry ROS now);
+* ``controller/internals``: matched to the state by the node's ``t`` label (the state
+  time the law stepped on; the first step on a state wins), else, for bags without that
+  label, the k-th array to the k-th command; the node's own labels (``t, z_d, z_d_dot,
+  z_d_ddot, tau_cmd, safe``) are split off, the rest is the law's ``internal_names``;
+  in a free-running bag a state the timer never stepped on gets the previous step's
+  internals, and states before the first step are left out (the loop starts there);
+* reference: ``z_d``/``z_d_dot`` labels of the internals, else z_d = z - e_z and the
+  embedded reference sinusoid;
+* ``sim/truth``: b_inv_f_q (by its ``t`` label); ``fins``: stern_plane and the achieved
+  pitch moment ``effort[0]`` (tau_achieved), by stamp.
+
+Metrics and plots are auv_dive_control's ``metrics``/``plots``; nothing is re-run.
 """
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -19,13 +31,60 @@ import numpy as np
 
 from .errors import ReplayError
 from .reader import Bag, open_bag
-from .replay import scenario
+from .replay import (control_period, has_node_parameters, node_parameters, scenario,
+                     simulator_parameters)
 
 ODOM = 'odom'
 CMD = 'cmd/pitch_torque'
 INTERNALS = 'controller/internals'
 TRUTH = 'sim/truth'
 FINS = 'fins'
+# The labels the controller node puts before the law's internals (auv_dive_control.node).
+NODE_LABELS = ('t', 'z_d', 'z_d_dot', 'z_d_ddot', 'tau_cmd', 'safe')
+
+
+def _nearest(keys: np.ndarray, ns: int, limit: int) -> int | None:
+    """Index of the sorted ``keys`` entry nearest to ``ns`` within ``limit`` ns, or None."""
+    if not len(keys):
+        return None
+    i = int(np.searchsorted(keys, ns))
+    best = None
+    for j in (i - 1, i):
+        if 0 <= j < len(keys) and abs(int(keys[j]) - ns) <= limit and (
+                best is None or abs(int(keys[j]) - ns) < abs(int(keys[best]) - ns)):
+            best = j
+    return best
+
+
+def _internals(bag: Bag, cmd_order: list[int]
+               ) -> tuple[tuple[str, ...], dict[int, np.ndarray], dict[int, dict[str, float]]]:
+    """Law internals and node labels by state stamp (ns); see the module doc."""
+    from auv_dive_interfaces import conversions as conv
+
+    rows: dict[int, np.ndarray] = {}
+    extra: dict[int, dict[str, float]] = {}
+    names: tuple[str, ...] = ()
+    topic = bag.resolve(INTERNALS)
+    if topic is None:
+        return names, rows, extra
+    split = 0
+    for k, (_, m) in enumerate(bag.decoded([topic])):
+        if not names:
+            names = conv.labelled_array_names(m)
+            split = len(NODE_LABELS) if names[:len(NODE_LABELS)] == NODE_LABELS else 0
+        if len(m.data) != len(names):
+            continue
+        data = np.asarray(m.data, dtype=float)
+        if split:
+            ns = round(float(data[0]) * 1e9)
+        elif k < len(cmd_order):
+            ns = cmd_order[k]
+        else:
+            continue
+        if ns not in rows:
+            rows[ns] = data[split:]
+            extra[ns] = dict(zip(NODE_LABELS, data[:split].tolist()))
+    return names[split:], rows, extra
 
 
 def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
@@ -43,39 +102,51 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
     cmd_order: list[int] = []
     for _, m in bag.decoded([need[CMD]]):
         ns = conv.stamp_to_nanoseconds(m.header.stamp)
-        cmds[ns] = conv.wrench_to_pitch_torque(m)
+        try:
+            cmds[ns] = conv.wrench_to_pitch_torque(m)
+        except conv.ConversionError:
+            cmds[ns] = float('nan')
         cmd_order.append(ns)
-    internals: dict[int, np.ndarray] = {}
-    names: tuple[str, ...] = ()
-    topic = bag.resolve(INTERNALS)
-    if topic is not None:
-        for k, (_, m) in enumerate(bag.decoded([topic])):
-            if not names:
-                names = conv.labelled_array_names(m)
-            if k < len(cmd_order) and len(m.data) == len(names):
-                internals[cmd_order[k]] = np.asarray(m.data, dtype=float)
+    cmd_keys = np.array(sorted(cmds), dtype=np.int64)
+    names, internals, extra = _internals(bag, cmd_order)
     truth: dict[int, float] = {}
     topic = bag.resolve(TRUTH)
     if topic is not None:
         for _, m in bag.decoded([topic]):
-            d = conv.labelled_array_to_dict(m)
+            try:
+                d = conv.labelled_array_to_dict(m)
+            except conv.ConversionError:
+                continue
             if 't' in d:
                 truth[round(d['t'] * 1e9)] = d.get('b_inv_f_q', float('nan'))
-    fins: dict[int, float] = {}
+    fins: dict[int, tuple[float, float]] = {}
     topic = bag.resolve(FINS)
     if topic is not None:
         for _, m in bag.decoded([topic]):
-            ds, _ = conv.joint_state_to_fins(m)
+            try:
+                ds, _ = conv.joint_state_to_fins(m)
+            except conv.ConversionError:
+                continue
             if ds is not None:
-                fins[conv.stamp_to_nanoseconds(m.header.stamp)] = float(ds)
+                effort = float(m.effort[0]) if len(m.effort) else float('nan')
+                fins[conv.stamp_to_nanoseconds(m.header.stamp)] = (float(ds), effort)
     cfg = scenario(bag)
-    ref_fn = cfg.reference() if cfg is not None else None
+    ref_fn = _reference(bag, cfg)
+    period = control_period(bag) or 0.02
+    limit = round(period * 1e9)
+    sim = simulator_parameters(bag)
+    duration = float(sim.get('duration', 0.0) or 0.0)
+    end_ns = round(duration * 1e9) if duration > 0 else None
     idx = {n: i for i, n in enumerate(names)}
     nan = float('nan')
-    meta: dict[str, Any] = {'source': str(bag.path), 'law': _law(bag)}
+    meta: dict[str, Any] = {'source': str(bag.path), 'law': _law(bag), 'stopped_at': None,
+                            'control_period': period}
     if cfg is not None:
         meta.update(transient=cfg.transient, divergence_bound=cfg.divergence_bound,
-                    model=cfg.model, control_period=cfg.control_period)
+                    model=cfg.model)
+    if sim:
+        meta.update(actuator_mode=sim.get('actuator_mode'), duration=duration,
+                    lockstep=sim.get('lockstep'))
     if bag.truncated:
         meta['truncated'] = bag.problem
     log = RunLogBuilder(names, meta)
@@ -83,27 +154,72 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
     def get(row: np.ndarray | None, key: str) -> float:
         return float(row[idx[key]]) if row is not None and key in idx else nan
 
+    free_running = sim.get('lockstep') is False
+    held: tuple[np.ndarray | None, dict[str, float]] = (None, {})
+    skipped = filled = 0
     for _, m in bag.decoded([need[ODOM]]):
-        f = conv.odometry_to_state_fields(m)
         ns = conv.stamp_to_nanoseconds(m.header.stamp)
+        if end_ns is not None and ns >= end_ns:
+            continue
+        try:
+            f = conv.odometry_to_state_fields(m)
+        except conv.ConversionError:
+            continue
         row = internals.get(ns)
-        e_z = get(row, 'e_z')
+        node = extra.get(ns, {})
+        if free_running:
+            # The timer steps on the latest state: a state it never stepped on sees the
+            # law's internals of the previous step; the loop starts at the first step.
+            if row is not None:
+                held = (row, node)
+            elif held[0] is None:
+                skipped += 1
+                continue
+            else:
+                row, node = held
+                filled += 1
         z = float(f.eta[2])
         ref = ref_fn(f.t) if ref_fn is not None else None
-        z_d = z - e_z if np.isfinite(e_z) else (ref.z_d if ref is not None else nan)
-        log.append(row, t=f.t, z=z, z_d=z_d, z_d_dot=ref.z_d_dot if ref else nan,
-                   z_dot=f.z_dot, theta=f.eta[4], theta_d=get(row, 'theta_d'), q=f.nu[4],
+        if 'z_d' in node:
+            z_d, z_d_dot = node['z_d'], node['z_d_dot']
+        else:
+            e_z = get(row, 'e_z')
+            z_d = z - e_z if math.isfinite(e_z) else (ref.z_d if ref is not None else nan)
+            z_d_dot = ref.z_d_dot if ref is not None else nan
+        tau = cmds.get(ns)
+        if tau is None:
+            j = _nearest(cmd_keys, ns, limit)
+            tau = cmds[int(cmd_keys[j])] if j is not None else nan
+        ds, effort = fins.get(ns, (nan, nan))
+        log.append(row, t=f.t, z=z, z_d=z_d, z_d_dot=z_d_dot, z_dot=f.z_dot,
+                   theta=f.eta[4], theta_d=get(row, 'theta_d'), q=f.nu[4],
                    q_d=get(row, 'q_d'), e_z=z - z_d, e_theta=get(row, 'e_theta'),
-                   e_q=get(row, 'e_q'), tau_cmd=cmds.get(ns, nan),
-                   stern_plane=fins.get(ns, nan), saturated=get(row, 'saturated'),
+                   e_q=get(row, 'e_q'), tau_cmd=tau, tau_achieved=effort,
+                   stern_plane=ds, saturated=get(row, 'saturated'),
                    b_inv_f_q=truth.get(ns, nan), x=f.eta[0], y=f.eta[1], psi=f.eta[5])
     out = log.finish()
+    if free_running:
+        out.meta.update(states_before_first_step=skipped, internals_held=filled)
     if not len(out):
         msg = f'bag {str(bag.path)!r}: no readable {ODOM} messages'
         raise ReplayError(msg)
     if label:
         out.meta['label'] = label
     return out
+
+
+def _reference(bag: Bag, cfg: Any) -> Any:
+    """The sinusoid the controller followed (node file if embedded, else the scenario)."""
+    from auv_dive_control.reference import SinusoidReference
+
+    if has_node_parameters(bag):
+        node = node_parameters(bag)
+        if node['reference.mode'] != 'sinusoid':
+            return None
+        return SinusoidReference(float(node['reference.mean']),
+                                 float(node['reference.amplitude']),
+                                 float(node['reference.omega']))
+    return cfg.reference() if cfg is not None else None
 
 
 def _law(bag: Bag) -> str:
@@ -115,11 +231,30 @@ def _law(bag: Bag) -> str:
     return 'unknown'
 
 
+def effective_transient(log: Any, transient: float | None = None) -> tuple[float, str]:
+    """The transient (s) the metrics skip, and a note when it had to be shortened.
+
+    A run that ends before the scenario's transient (a short test run) would have no
+    steady-state samples (a blank table that calls the run diverged); then the first
+    quarter of the run is skipped instead, and the note says so.
+    """
+    t = log['t']
+    value = float(log.meta.get('transient', 100.0) if transient is None else transient)
+    if transient is None and len(t) and value >= float(t[-1]):
+        short = 0.25 * float(t[-1] - t[0]) + float(t[0])
+        note = (f'note: {log.meta.get("label", "run")} ends at {float(t[-1]):.1f} s, before '
+                f'the scenario transient of {value:g} s; metrics use t >= {short:.2f} s')
+        return short, note
+    return value, ''
+
+
 def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] | None = None,
            transient: float | None = None) -> tuple[str, list[Path]]:
     """Metrics table (text) of one or more bags and, with ``out_dir``, the paper's plots.
 
-    Labels are the bags' directory names (with the law). Returns (table, plot paths).
+    Labels are the bags' directory names (with the law). ``transient`` (s) defaults to
+    the embedded scenario's (see :func:`effective_transient` for runs shorter than it).
+    Returns (table, plot paths).
     """
     from auv_dive_control.metrics import compute_metrics, format_table
     from auv_dive_control.plots import plot_all
@@ -129,7 +264,14 @@ def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] |
         bag = open_bag(path)
         log = run_log_from_bag(bag)
         label = f'{bag.path.name} ({log.meta["law"]})'
+        log.meta['label'] = label
         logs[label] = log
-    table = format_table({k: compute_metrics(v, transient) for k, v in logs.items()})
+    results, notes = {}, []
+    for label, log in logs.items():
+        value, note = effective_transient(log, transient)
+        results[label] = compute_metrics(log, value)
+        if note:
+            notes.append(note)
+    table = '\n'.join([format_table(results)] + notes)
     plots = plot_all(logs, out_dir) if out_dir is not None else []
     return table, plots

@@ -1,19 +1,28 @@
 """
-Batched closed loop: many drawn plants stepped together with the sim core's batch model.
+Batched closed loop: many drawn plants and their control laws stepped together.
 
-``run(tasks)`` (``batched = True``; campaign key ``run_function:
-auv_dive_campaign.batched:run``) gives the same outcomes as `closed_loop.run` for each
-task, but integrates every vehicle of the batch at once: the REMUS 100 model goes through
-`auv_dive_sim.remus100.derivatives_batch` (numpy arrays of shape (n,)), and the fins,
-speed hold and current follow `auv_dive_sim.plant.Plant.step` element-wise. Controllers,
-sensor noise (one generator per vehicle) and the run logs stay per vehicle, exactly as in
-`auv_dive_control.scenario.run_scenario`, whose loop this mirrors; a test checks that both
-paths agree. The tasks of one call must share the scenario timing (duration, rates) and
-actuator mode; other tasks fall back to one run at a time.
+``run(tasks)`` (``batched = True``; the default campaign run function, key
+``run_function: auv_dive_campaign.batched:run``) gives the same outcomes as
+`closed_loop.run` for each task (to rounding), but integrates every vehicle of the batch
+at once: the REMUS 100 model goes through `auv_dive_sim.remus100.derivatives_batch`
+(numpy arrays of shape (n,)), the fins, speed hold and current follow
+`auv_dive_sim.plant.Plant.step` element-wise, and the laws are the batch laws of
+`auv_dive_control.batch_laws` (one per controller file of the batch, stepping all its
+vehicles at once). Sensor noise keeps one generator per vehicle (drawn in blocks of
+`NOISE_BLOCK` control steps: the same stream as `SensorNoise.apply`); the run logs are
+preallocated (steps, n) columns, turned into one `RunLog` per vehicle for the metrics at
+the end. The loop mirrors `auv_dive_control.scenario.run_scenario` (state as
+`measurement_to_state`: velocity over ground, achieved torque); a test checks both paths
+agree. The tasks of one call must share the scenario timing (duration, rates), reference
+and actuator mode; other tasks (and the 3-state model) run one at a time.
+
+A vehicle whose law input turns non-finite makes `run` raise (the single-run path raises
+there too), so the runner retries the batch run by run and stores the same rows.
+``auv_dive_campaign.closed_loop:run`` stays selectable as the run function (one run at a
+time, the reference implementation).
 """
 from __future__ import annotations
 
-import math
 from typing import Any, Sequence
 
 import numpy as np
@@ -21,8 +30,39 @@ import numpy as np
 from . import closed_loop
 from .closed_loop import check_controller_file, check_scenario, coefficient_names
 
-__all__ = ['BatchPlant', 'check_controller_file', 'check_scenario', 'coefficient_names',
-           'run']
+__all__ = ['BatchPlant', 'NOISE_BLOCK', 'body_velocity_over_ground_batch',
+           'check_controller_file', 'check_scenario', 'coefficient_names', 'run']
+
+#: control steps of sensor noise drawn per vehicle at once
+NOISE_BLOCK = 256
+#: noise draws per measurement (eta 6, nu 6, z_dot 1, nu_dot 6), `SensorNoise.apply` order
+_DRAWS = 19
+#: internals the run-log metrics read (`auv_dive_control.metrics.compute_metrics`)
+_METRIC_INTERNALS = ('W_norm', 'L1', 'L2', 'L3', 'L4', 'L5')
+#: run-log columns taken from the law's internals
+_FROM_INTERNALS = ('theta_d', 'q_d', 'e_theta', 'e_q', 'saturated')
+#: run-log columns recorded per vehicle ((steps, n) arrays)
+_PER_VEHICLE = ('z', 'z_dot', 'theta', 'theta_d', 'q', 'q_d', 'e_z', 'e_theta', 'e_q',
+                'tau_cmd', 'tau_achieved', 'stern_plane', 'saturated', 'x', 'y', 'psi')
+
+
+def body_velocity_over_ground_batch(eta: np.ndarray, nu: np.ndarray,
+                                    z_dot: np.ndarray) -> np.ndarray:
+    """
+    Return `auv_dive_interfaces.frames.body_velocity_over_ground` for (6, n) columns.
+
+    A new (6, n) array: ``nu`` with its linear part (m/s) moved along the body image of
+    the NED down axis so that ``(R nu)_z = z_dot``.
+    """
+    phi, theta = eta[3], eta[4]
+    ct = np.cos(theta)
+    r0, r1, r2 = -np.sin(theta), ct * np.sin(phi), ct * np.cos(phi)
+    out = np.array(nu, dtype=float)
+    corr = z_dot - (r0 * out[0] + r1 * out[1] + r2 * out[2])
+    out[0] += r0 * corr
+    out[1] += r1 * corr
+    out[2] += r2 * corr
+    return out
 
 
 class BatchPlant:
@@ -58,6 +98,19 @@ class BatchPlant:
                                   c.noise_rate_std, c.noise_depth_rate_std,
                                   c.noise_acceleration_std) if c.noise_enabled else None
                       for c in cfgs]
+        # noise: the per-vehicle generator of each SensorNoise, standard deviations as
+        # (6, n) / (n,) columns (zero for noiseless vehicles), NOISE_BLOCK steps a draw
+        self._noisy = [i for i, nz in enumerate(self.noise) if nz is not None]
+        self.eta_std = np.zeros((6, self.n))
+        self.nu_std = np.zeros((6, self.n))
+        self.depth_rate_std = np.zeros(self.n)
+        for i in self._noisy:
+            nz = self.noise[i]
+            self.eta_std[:, i] = nz._eta_std
+            self.nu_std[:, i] = nz._nu_std
+            self.depth_rate_std[i] = nz._depth_rate_std
+        self._block = np.zeros((NOISE_BLOCK, _DRAWS, self.n))
+        self._block_pos = NOISE_BLOCK
         states = [p.get_state() for p in plants]
         self.x = col([s['x'] for s in states]).T.copy()          # (12, n)
         self.u = col([s['u'] for s in states]).T.copy()          # (9, n)
@@ -135,81 +188,136 @@ class BatchPlant:
             eta, nu, z_dot, nu_dot = self.noise[i].apply(eta, nu, z_dot, nu_dot)
         return eta, nu, z_dot, nu_dot, float(self.ds[i]), float(self.dr[i])
 
+    def measure_all(self, xd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return (eta (6, n), nu (6, n), z_dot (n,)) of every vehicle as `Plant.measure`.
+
+        ``xd`` is the batch derivative at the current state and held input (12, n).
+        Noise consumes each vehicle's generator exactly as ``SensorNoise.apply`` (19
+        standard normals per measurement, in order; ``nu_dot``'s are drawn, not used).
+        """
+        eta, nu, z_dot = self.x[:6], self.x[6:], xd[2]
+        if not self._noisy:
+            return eta.copy(), nu.copy(), z_dot.copy()
+        if self._block_pos == NOISE_BLOCK:
+            for i in self._noisy:
+                rng = self.noise[i]._rng
+                self._block[:, :, i] = rng.standard_normal((NOISE_BLOCK, _DRAWS))
+            self._block_pos = 0
+        d = self._block[self._block_pos]
+        self._block_pos += 1
+        return (eta + self.eta_std * d[0:6], nu + self.nu_std * d[6:12],
+                z_dot + self.depth_rate_std * d[12])
+
     def achieved_pitch_torque(self) -> np.ndarray:
         """Ideal torque plus fin moment, N m (n,)."""
         u_rel = self._surge_rel(self.x)
         return self.u[4] + self.muu_ds * u_rel * u_rel * self.ds
 
 
+def _group_order(tasks: Sequence[Any]) -> tuple[list[int], list[tuple[int, int]]]:
+    """Order tasks so each controller file's vehicles are contiguous: (order, [(a, b)])."""
+    files: dict[str, list[int]] = {}
+    for i, t in enumerate(tasks):
+        files.setdefault(str(t.controller_file), []).append(i)
+    order: list[int] = []
+    groups = []
+    for members in files.values():
+        groups.append((len(order), len(order) + len(members)))
+        order.extend(members)
+    return order, groups
+
+
 def _loop(tasks: Sequence[Any]) -> list[Any]:
     """Run tasks sharing one timing in lockstep; return one `RunOutcome` per task."""
-    from auv_dive_control.runlog import RunLogBuilder
+    from auv_dive_control.batch_laws import make_batch_controller
+    from auv_dive_control.runlog import RunLog
     from auv_dive_control.scenario import make_plant
-    from auv_dive_control.state import VehicleState
     from auv_dive_sim.remus100 import derivatives_batch
 
     from .runner import RunOutcome
+    order, groups = _group_order(tasks)
+    tasks = [tasks[i] for i in order]
     prepared = [closed_loop.prepare(t) for t in tasks]
-    ctls = [p[0] for p in prepared]
     cfgs = [p[1] for p in prepared]
+    n = len(tasks)
     plant = BatchPlant([make_plant(c, v) for _, c, v in prepared])
     cfg0 = cfgs[0]
     tc = cfg0.control_period
     ref_fn = cfg0.reference()
+    steps = int(round(cfg0.duration / tc))
     speed = np.array([c.u0 for c in cfgs])
-    stop = [10.0 * c.divergence_bound for c in cfgs]
-    logs, idxs = [], []
-    for ctl, c in zip(ctls, cfgs):
-        names = tuple(ctl.internal_names)
-        idxs.append({k: names.index(k) for k in ('theta_d', 'q_d', 'e_theta', 'e_q',
-                                                 'saturated') if k in names})
-        logs.append(RunLogBuilder(names, {
-            'law': ctl.params.law, 'model': c.model, 'actuator_mode': c.actuator_mode,
-            'control_period': tc, 'transient': c.transient,
-            'divergence_bound': c.divergence_bound}))
-    active = np.ones(len(tasks), dtype=bool)
-    stopped_at: list[float | None] = [None] * len(tasks)
-    tau = np.zeros(len(tasks))
+    stop = np.array([10.0 * c.divergence_bound for c in cfgs])
     nan = float('nan')
-    for _ in range(int(round(cfg0.duration / tc))):
-        t = plant.t
-        ref = ref_fn(t)
-        xd = derivatives_batch(0.0, plant.x, plant.u, plant.model)
-        tau_ach = plant.achieved_pitch_torque()
-        for i in np.flatnonzero(active):
-            eta, nu, z_dot, _, ds, _ = plant.measure(i, xd)
-            state = VehicleState(t, eta, nu, z_dot, float(tau_ach[i]))
-            tau_i = ctls[i].step(state, ref, tc)
-            ints = ctls[i].internals()
-            idx = idxs[i]
-            e_z = float(eta[2]) - ref.z_d
-            logs[i].append(ints, t=t, z=eta[2], z_d=ref.z_d, z_d_dot=ref.z_d_dot,
-                           z_dot=z_dot, theta=eta[4], q=nu[4],
-                           theta_d=ints[idx['theta_d']] if 'theta_d' in idx else nan,
-                           q_d=ints[idx['q_d']] if 'q_d' in idx else nan, e_z=e_z,
-                           e_theta=ints[idx['e_theta']] if 'e_theta' in idx else nan,
-                           e_q=ints[idx['e_q']] if 'e_q' in idx else nan, tau_cmd=tau_i,
-                           tau_achieved=state.tau_achieved, stern_plane=ds,
-                           saturated=ints[idx['saturated']] if 'saturated' in idx else nan,
-                           b_inv_f_q=nan, x=eta[0], y=eta[1], psi=eta[5])
-            if not (math.isfinite(tau_i) and abs(e_z) < stop[i] and np.all(np.isfinite(eta))):
+    laws, group_of = [], [0] * n
+    for g, (a, b) in enumerate(groups):
+        law = make_batch_controller(prepared[a][0].params, b - a)
+        names = law.internal_names
+        # (steps, n_g) logs of the internals the metrics read, for this group only
+        ints = {c: (names.index(c), np.full((steps, b - a), nan)) for c in _METRIC_INTERNALS
+                if c in names}
+        laws.append((slice(a, b), law,
+                     [(c, names.index(c)) for c in _FROM_INTERNALS if c in names], ints))
+        group_of[a:b] = [g] * (b - a)
+    cols = {c: np.full((steps, n), nan) for c in _PER_VEHICLE}
+    shared = {c: np.zeros(steps) for c in ('t', 'z_d', 'z_d_dot')}
+    active = np.ones(n, dtype=bool)
+    rows = np.zeros(n, dtype=int)          # logged rows per vehicle
+    stopped_at: list[float | None] = [None] * n
+    tau = np.zeros(n)
+    with np.errstate(all='ignore'):
+        for k in range(steps):
+            t = plant.t
+            ref = ref_fn(t)
+            xd = derivatives_batch(0.0, plant.x, plant.u, plant.model)
+            tau_ach = plant.achieved_pitch_torque()
+            eta, nu, z_dot = plant.measure_all(xd)
+            nu_g = body_velocity_over_ground_batch(eta, nu, z_dot)
+            if active.all():
+                eta_in, nu_in, z_dot_in, ach_in = eta, nu_g, z_dot, tau_ach
+            else:                          # stopped vehicles: finite stand-in inputs
+                eta_in, nu_in = np.where(active, eta, 0.0), np.where(active, nu_g, 0.0)
+                z_dot_in = np.where(active, z_dot, 0.0)
+                ach_in = np.where(active, tau_ach, 0.0)
+            for sl, law, from_ints, metric_ints in laws:
+                tau[sl] = law.step(eta_in[:, sl], nu_in[:, sl], z_dot_in[sl], ref, tc,
+                                   ach_in[sl])
+                for c, j in from_ints:
+                    cols[c][k, sl] = law._last[j]
+                for j, log in metric_ints.values():
+                    log[k] = law._last[j]
+            e_z = eta[2] - ref.z_d
+            shared['t'][k], shared['z_d'][k], shared['z_d_dot'][k] = t, ref.z_d, ref.z_d_dot
+            for c, v in (('z', eta[2]), ('z_dot', z_dot), ('theta', eta[4]), ('q', nu_g[4]),
+                         ('e_z', e_z), ('tau_cmd', tau), ('tau_achieved', tau_ach),
+                         ('stern_plane', plant.ds), ('x', eta[0]), ('y', eta[1]),
+                         ('psi', eta[5])):
+                cols[c][k] = v
+            rows[active] = k + 1
+            ok = np.isfinite(tau) & (np.abs(e_z) < stop) & np.all(np.isfinite(eta), axis=0)
+            for i in np.flatnonzero(active & ~ok):
                 stopped_at[i] = t
-                active[i] = False
-                tau_i = 0.0
-            tau[i] = tau_i
-        if not active.any():
-            break
-        with np.errstate(all='ignore'):
-            finite = plant.step(tc, np.where(active, tau, 0.0), speed)
-        for i in np.flatnonzero(active & ~finite):
-            stopped_at[i] = plant.t
-            active[i] = False
-    out = []
-    for log, c, s in zip(logs, cfgs, stopped_at):
-        run_log = log.finish()
-        run_log.meta['stopped_at'] = s
-        status, metrics, message = closed_loop.metrics_of(run_log, c)
-        out.append(RunOutcome(status, metrics, message))
+            active &= ok
+            if not active.any():
+                break
+            plant.step(tc, np.where(active, tau, 0.0), speed)
+    out: list[Any] = [None] * n
+    for i, c in enumerate(cfgs):
+        m = int(rows[i])
+        sl, law, _, ints = laws[group_of[i]]
+        j = i - sl.start
+        columns = {'b_inv_f_q': np.full(m, nan)}
+        columns.update({name: v[:m].copy() for name, v in shared.items()})
+        columns.update({name: v[:m, i].copy() for name, v in cols.items()})
+        names = tuple(ints)
+        internals = (np.column_stack([ints[x][1][:m, j] for x in names]) if names
+                     else np.zeros((m, 0)))
+        log = RunLog(columns, internals, names, {
+            'law': law.params.law, 'model': c.model, 'actuator_mode': c.actuator_mode,
+            'control_period': tc, 'transient': c.transient,
+            'divergence_bound': c.divergence_bound, 'stopped_at': stopped_at[i]})
+        status, metrics, message = closed_loop.metrics_of(log, c)
+        out[order[i]] = RunOutcome(status, metrics, message)
     return out
 
 

@@ -172,10 +172,11 @@ def default_batch_size(n_runs: int, n_workers: int, n_controllers: int,
     Return the runs per batch, in whole draws.
 
     About 4 batches per worker and at most 8 draws a batch; a vectorised (``batched``)
-    run function gets about 1 batch per worker and up to 32 draws, since it pays only
-    with many vehicles (about 50 or more) at once.
+    run function gets about 1 batch per worker and up to about 256 vehicles (runs) a
+    batch: its cost per control step hardly grows with the batch size up to there (numpy
+    call overhead), and a 600 s batch of 256 logs about 1.2 GB.
     """
-    per, cap = (1, 32) if batched else (4, 8)
+    per, cap = (1, max(1, 256 // max(1, n_controllers))) if batched else (4, 8)
     draws_per_batch = max(1, min(cap, n_runs // max(1, per * n_workers * n_controllers)))
     return draws_per_batch * n_controllers
 

@@ -37,7 +37,7 @@ TOP_KEYS = ('name', 'seed', 'draws', 'controllers', 'scenario', 'uncertainty',
             'divergence', 'run_function', 'batch_size')
 COEFFICIENT_KEYS = ('spread', 'distribution', 'only', 'exclude', 'per_coefficient')
 DISTRIBUTIONS = ('uniform', 'normal')
-DEFAULT_RUN_FUNCTION = 'auv_dive_campaign.closed_loop:run'
+DEFAULT_RUN_FUNCTION = 'auv_dive_campaign.batched:run'  # closed_loop:run = one at a time
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_\-]*$')
 
 

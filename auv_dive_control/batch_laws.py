@@ -190,11 +190,12 @@ class _BatchKinematics(_BatchLaw):
 
     def _kinematics(self, theta: np.ndarray, q: np.ndarray, z_dot: np.ndarray, ref: Reference,
                     dt: float, l1: Any, l2: Any, dl1: Any, dl2: Any, e_z: np.ndarray,
-                    s1: Any, sigma1: float) -> tuple[np.ndarray, ...]:
-        """Vectorised ``BacksteppingKinematics._kinematics`` (same return tuple)."""
+                    s1: Any, sigma1: float, d_hat: Any = 0.0, dd: Any = 0.0,
+                    g_d: float = 0.0) -> tuple[np.ndarray, ...]:
+        """Vectorised ``BacksteppingKinematics._kinematics`` (same arguments and tuple)."""
         u0, k1, k2 = self._u0, self._k1, self._k2
         zd_dot, zd_ddot = ref.z_d_dot, ref.z_d_ddot
-        theta_d0 = (-zd_dot + (k1 + l1) * e_z + l2 * s1) / u0            # (3.4)
+        theta_d0 = (-zd_dot + (k1 + l1) * e_z + l2 * s1 + d_hat) / u0    # (3.4) + bias
         theta_d = _clip(theta_d0, self._theta_max)
         if not self._filter:
             ez_dot = z_dot - zd_dot
@@ -205,9 +206,9 @@ class _BatchKinematics(_BatchLaw):
             s1_ddot = g * (ez_ddot / sigma1 - 2.0 * s1 * ez_dot * ez_dot / (sigma1 * sigma1))
             clipped = theta_d != theta_d0
             th_dot = (-zd_ddot + dl1 * e_z + (k1 + l1) * ez_dot + dl2 * s1
-                      + l2 * s1_dot) / u0
+                      + l2 * s1_dot + dd) / u0
             th_ddot = (-zd3 + 2.0 * dl1 * ez_dot + (k1 + l1) * ez_ddot
-                       + 2.0 * dl2 * s1_dot + l2 * s1_ddot) / u0
+                       + 2.0 * dl2 * s1_dot + l2 * s1_ddot + g_d * ez_dot) / u0
             th_dot = np.where(clipped, 0.0, th_dot)
             th_ddot = np.where(clipped, 0.0, th_ddot)
             e_th = theta - theta_d
@@ -288,6 +289,15 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
         self._sat_mode = v['saturation_adaptation']
         self._proj = bool(v['projection'])
         self._l_max, self._w_max = v['adapt.L_max'], v['w.max_norm']
+        self._zf_on, self._zf_w = bool(v['z_filter.enabled']), v['z_filter.omega']
+        self._d_g, self._d_a = v['bias.gamma'], v['bias.alpha']
+        self._d0, self._d_max = v['bias.init'], v['bias.max']
+        self._d_hat = np.zeros(int(n))
+        self._z_f = np.zeros(int(n))
+        self._zdot_prev = np.zeros(int(n))
+        names = self.internal_names
+        self._l_rows = [names.index(f'L{i}') for i in range(1, 6)]
+        self._w_rows = [names.index(f'W[{w}]') for w in TRACKED_WEIGHTS]
         self.basis = BatchBasis(n)
         self._w = np.zeros((BASIS_SIZE, int(n)))
         self._wnew = np.zeros((BASIS_SIZE, int(n)))
@@ -302,6 +312,9 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
         self._l[:] = np.array(self._l0)[:, None]
         self._rho[:] = self._rho0
         self._w[:] = self._w0
+        self._d_hat[:] = self._d0
+        self._z_f[:] = 0.0
+        self._zdot_prev[:] = 0.0
 
     @property
     def W_hat(self) -> np.ndarray:  # noqa: N802  (paper's symbol)
@@ -349,13 +362,26 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
         l10, l20, l30, l40, l50 = self._l0
         sg = self._sgn
         sig1 = self._sig1
+        e_z_meas = z - ref.z_d
+        if self._zf_on:                  # complementary depth filter (trapezoidal z')
+            if self._init:
+                zp = self._z_f + 0.5 * dt * (self._zdot_prev + z_dot)
+                a = self._zf_w * dt / (1.0 + self._zf_w * dt)
+                self._z_f[:] = zp + a * (z - zp)
+            else:
+                self._z_f[:] = z
+            z = self._z_f.copy()
+        self._zdot_prev[:] = z_dot
         e_z = z - ref.z_d
         s1 = np.tanh(e_z / sig1)
         v_z = e_z - self._xi_z
         dl1 = g1 * (v_z * e_z + sg * a1 * (l1 - l10))                      # (3.3)
         dl2 = g2 * (v_z * s1 + sg * a2 * (l2 - l20))
+        d_hat = self._d_hat.copy()
+        dd = self._d_g * (v_z - self._d_a * (d_hat - self._d0))           # heave bias
         (theta_d0, e_th, v_th, q_d0, e_q, q_c_dot, th_c, th_c_dot,
-         q_c) = self._kinematics(theta, q, z_dot, ref, dt, l1, l2, dl1, dl2, e_z, s1, sig1)
+         q_c) = self._kinematics(theta, q, z_dot, ref, dt, l1, l2, dl1, dl2, e_z, s1, sig1,
+                                 d_hat, dd, self._d_g)
         v_q = e_q - self._xi_q
         phi = self.basis.evaluate(roll, theta, nu, self._nu_dot)
         np.multiply(self._w, phi, out=self._wtmp)
@@ -381,9 +407,15 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
             n1 = l1 + dt * dl1
             n2 = l2 + dt * dl2
             n3 = l3 + dt * g3 * (0.5 * v_q * e_q + sg * a3 * (l3 - l30))
-            n4 = l4 if self._use_rho else l4 + dt * g4 * (v_q * q_c_dot * t2
-                                                           + sg * a4 * (l4 - l40))
+            if self._use_rho:
+                n4 = l4
+            else:
+                n4 = l4 + dt * g4 * (v_q * q_c_dot * t2 + sg * a4 * (l4 - l40))
             n5 = l5 + dt * g5 * (v_q * t3 + sg * a5 * (l5 - l50))
+            if self._d_g > 0.0:                                           # anti-windup
+                upd = adapting if self._comp else adapting & (
+                    (np.abs(theta_d0) <= self._theta_max) | (dd * theta_d0 < 0.0))
+                np.copyto(self._d_hat, _clip(d_hat + dt * dd, self._d_max), where=upd)
             if self._use_rho:
                 rho = self._rho - dt * self._rho_g * (v_q * q_c_dot + self._rho_a
                                                       * (self._rho - self._rho0))
@@ -401,18 +433,20 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
                 dtau = tau_cmd - tau
         else:
             dtau = 0.0
-        last = self._last
-        last[19], last[20], last[21] = self._xi_z, self._xi_th, self._xi_q
+        last, ix = self._last, self._idx
+        last[ix['xi_z']], last[ix['xi_theta']], last[ix['xi_q']] = (
+            self._xi_z, self._xi_th, self._xi_q)
         self._compensate(dt, theta_d0, q_d0, dtau, self._rho0)
-        last[0], last[1], last[2], last[3], last[4], last[5], last[6] = (
-            e_z, e_th, e_q, th_c, q_c, th_c_dot, q_c_dot)
-        last[7:12] = self._l
-        last[12] = self._rho
         np.multiply(self._w, self._w, out=self._wtmp)
-        last[13] = np.sqrt(self._wtmp.sum(axis=0))
-        last[14], last[15], last[16], last[17], last[18] = (w_phi, tau, tau_cmd, saturated,
-                                                             adapting)
-        last[22:] = self._w[_TRACKED_IDX]
+        for name, value in (('e_z', e_z_meas), ('e_theta', e_th), ('e_q', e_q),
+                            ('theta_d', th_c), ('q_d', q_c), ('theta_d_dot', th_c_dot),
+                            ('q_d_dot', q_c_dot), ('rho_hat', self._rho),
+                            ('W_norm', np.sqrt(self._wtmp.sum(axis=0))), ('W_phi', w_phi),
+                            ('tau_raw', tau), ('tau_cmd', tau_cmd), ('saturated', saturated),
+                            ('adapting', adapting), ('e_z_f', e_z), ('d_hat', self._d_hat)):
+            last[ix[name]] = value
+        last[self._l_rows] = self._l
+        last[self._w_rows] = self._w[_TRACKED_IDX]
         self._finish(ref.z_d_ddot, tau_cmd)
         return tau_cmd
 
@@ -507,7 +541,7 @@ class BatchPid(_BatchLaw):
                 np.copyto(self._iz, new, where=~hold)
             ki_t = v['ki_theta']
             if ki_t > 0.0:
-                hold = sat
+                hold = sat & (-e_th * tau_raw > 0.0)
                 new = _clip(self._ith + dt * e_th, v['int_theta_max'] / ki_t)
                 np.copyto(self._ith, new, where=~hold)
         last = self._last

@@ -216,7 +216,7 @@ _PID = (
 # Law-specific defaults over the shared specs.
 _PAPER_DEFAULTS: dict[str, Any] = {}
 _ROBUST_DEFAULTS: dict[str, Any] = {
-    'k1': 0.6, 'k2': 1.5, 'k3': 20.0, 'derivatives': 'filter', 'compensated': True,
+    'k1': 0.45, 'k2': 1.5, 'k3': 20.0, 'derivatives': 'filter', 'compensated': True,
     'theta_max': 0.6, 'q_max': 0.2, 'tau_max': 3.5, 'sigma1': 0.5, 'sigma3': 1.0,
     'adapt.gamma': [0.05, 0.05, 0.5, 0.02, 0.5], 'adapt.alpha': [0.05] * 5,
     'w.gamma': 0.02, 'w.leak': 0.05, 'gain_term': 'rho',

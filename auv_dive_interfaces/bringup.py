@@ -132,9 +132,16 @@ def main(argv: list[str] | None = None) -> int:
         pdir / 'controller_node.yaml', topics.CONTROLLER_NODE,
         controller_node_parameters(cfg, lockstep,
                                    ['cmd/pitch_torque:2', 'controller/internals']))
+    # The bag embeds every parameter file a node got, so replay and report need nothing
+    # else: the law's file (controller_params) and the node-level one (rate, reference).
+    rec_file = write_params_file(
+        pdir / 'recorder.yaml', topics.RECORDER_NODE,
+        {'extra_files': [f'controller_node_params={ctl_node_file}',
+                         f'simulator_params={sim_file}']})
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rec_args = ['--params-file', str(resolve_config('recorder.yaml')),
+                '--params-file', str(rec_file),
                 '-p', f'{topics.RECORDER_NODE}:output:={bag_dir}',
                 '-p', f'{topics.RECORDER_NODE}:controller_params_file:={ctl_file}',
                 '-p', f'{topics.RECORDER_NODE}:scenario_file:={scenario_file}']
@@ -153,9 +160,11 @@ def main(argv: list[str] | None = None) -> int:
                                     logs / 'simulator.log')
     limit = 120.0 + (cfg.duration * 1.5 if args.realtime else cfg.duration)
     codes: dict[str, int | None] = {}
+    interrupted = False
     try:
         codes['simulator'] = procs['simulator'].wait(limit)
     except KeyboardInterrupt:
+        interrupted = True
         print('bringup: interrupted; stopping the nodes', file=sys.stderr)
     t_run = time.monotonic() - t0
     time.sleep(0.5)     # let the recorder drain the last messages
@@ -171,7 +180,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f'--- {name} log (tail) ---', *tail, sep='\n', file=sys.stderr)
     rtf = cfg.duration / t_run if t_run > 0 else float('nan')
     text = [f'wall time {t_run:.1f} s for {cfg.duration:g} s simulated '
-            f'(real-time factor {rtf:.1f}x)']
+            f'(real-time factor {rtf:.1f}x)' if not interrupted else
+            f'INTERRUPTED after {t_run:.1f} s wall (scenario of {cfg.duration:g} s '
+            'not finished)']
     try:
         from auv_dive_bag.report import report
         table, plots = report([bag_dir], out / 'plots')
@@ -182,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = '\n'.join(text)
     print(summary)
     (out / 'summary.txt').write_text(summary + '\n')
-    return 0 if all(code == 0 for code in codes.values()) else 1
+    return 0 if all(code == 0 for code in codes.values()) and not interrupted else 1
 
 
 if __name__ == '__main__':

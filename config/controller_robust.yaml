@@ -1,12 +1,14 @@
 # Controller 'robust' (default for vehicles): adaptive NN backstepping with the
 # inverse-gain estimate rho_hat, pitch/rate limits, command filters with compensated
-# errors, adaptation frozen while the torque exceeds tau_max, projection.
+# errors, adaptation frozen while the torque exceeds tau_max, projection, a complementary
+# depth filter (depth-sensor noise) and an adaptive heave-bias estimate (integral action on
+# W - B, fin lift and dfz); k1 lowered 0.6 -> 0.45 for margin with the bias integrator.
 # Tuned on the REMUS 100 with stern planes at +-15 deg (auv_dive_control tests).
 auv_dive_controller:
   ros__parameters:
     law: robust
     u0: 1.54
-    k1: 0.6
+    k1: 0.45
     k2: 1.5
     k3: 20.0
     derivatives: filter
@@ -36,6 +38,14 @@ auv_dive_controller:
       leak: 0.05
       init: 0.0
       max_norm: 50.0
+    z_filter:
+      enabled: true
+      omega: 0.5
+    bias:
+      gamma: 0.05
+      alpha: 0.01
+      init: 0.0
+      max: 0.5
     rho:
       init: 8.33
       gamma: 0.5

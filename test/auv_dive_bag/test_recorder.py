@@ -174,9 +174,11 @@ def test_sim_time_log_times_follow_clock(ros_env: dict, tmp_path: Path) -> None:
     log = [raw.log_time for raw, _ in b.decoded(['odom'])]
     assert len(log) == 100
     # odom k goes out just before clock k: its log time is the recorder's sim time when
-    # it takes the message, never ahead of k * dt and behind only by the recorder's
-    # processing lag (a burst taken in one callback shares one clock value); 0.3 s here
+    # it takes the message. That is off k * dt only by the recorder's processing lag in
+    # either direction (the odom taken before clock k arrived, or after later clocks
+    # when the recorder runs behind; a burst taken in one callback shares one clock
+    # value); 0.3 s here
     lag = [(k * dt - lt) / 1e9 for k, lt in enumerate(log)]
-    assert max(lag) <= 0.3 and min(lag) >= 0.0, lag
+    assert max(abs(x) for x in lag) <= 0.3, lag
     assert log == sorted(log)
     assert sum(1 for x in lag if x <= 0.05) >= 90  # mostly within 5 clock ticks

@@ -1,4 +1,4 @@
-"""Controller replay: exact for a lockstep bag, detects a different controller."""
+"""Controller replay: exact for lockstep bags (headless and real nodes), detects a change."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,35 +11,94 @@ from auv_dive_bag.errors import MissingTopicsError, ReplayError
 from auv_dive_bag.headless import record_headless
 from auv_dive_bag.replay import replay_controller
 
+from .real_bags import node_lockstep_bag  # noqa: F401  (module fixture)
+
 
 @pytest.fixture(scope='module')
 def lockstep_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """20 s of the paper scenario recorded in lockstep (50 Hz: 1000 control steps)."""
+    """20 s of the paper scenario (robust law, fins) recorded headless in lockstep."""
     from test.conftest import CONFIG
     path = tmp_path_factory.mktemp('replay') / 'lockstep'
-    record_headless(path, CONFIG / 'controller_paper.yaml', CONFIG / 'scenario_paper.yaml',
+    record_headless(path, CONFIG / 'controller_robust.yaml', CONFIG / 'scenario_paper.yaml',
                     duration=20.0)
     return path
+
+
+def _other_gain_file(bag: Path, tmp_path: Path, k1: float) -> Path:
+    """The bag's embedded controller file with k1 changed."""
+    from auv_dive_bag.reader import open_bag
+    data = yaml.safe_load(open_bag(bag).run_config['controller_params'])
+    data['auv_dive_controller']['ros__parameters']['k1'] = k1
+    other = tmp_path / 'other.yaml'
+    other.write_text(yaml.safe_dump(data))
+    return other
 
 
 def test_replay_is_exact_for_lockstep_bag(lockstep_bag: Path) -> None:
     res = replay_controller(lockstep_bag)
     assert res.steps == res.matched == 1000
-    assert res.law == 'paper'
+    assert res.law == 'robust'
     assert np.max(np.abs(res.tau_recorded)) > 1.0  # a non-trivial command history
     assert res.max_abs_diff == 0.0  # same code, same inputs, same order: bit-identical
     np.testing.assert_allclose(res.t, np.arange(1000) * 0.02, atol=1e-9)
 
 
 def test_replay_with_other_gains_differs(lockstep_bag: Path, tmp_path: Path) -> None:
-    from test.conftest import CONFIG
-    data = yaml.safe_load((CONFIG / 'controller_paper.yaml').read_text())
-    data['auv_dive_controller']['ros__parameters']['k1'] = 2.5
-    other = tmp_path / 'other.yaml'
-    other.write_text(yaml.safe_dump(data))
-    res = replay_controller(lockstep_bag, params_file=other)
-    assert res.max_abs_diff > 1.0
+    res = replay_controller(lockstep_bag, params_file=_other_gain_file(lockstep_bag,
+                                                                       tmp_path, 2.5))
+    assert res.max_abs_diff > 0.1
     assert 'max |tau_replay - tau_recorded|' in res.summary()
+
+
+@pytest.mark.ros
+def test_replay_reproduces_real_controller_node(node_lockstep_bag: Path) -> None:  # noqa: F811
+    # Simulator, controller and recorder were separate processes over DDS: the replay
+    # uses only the bag (embedded law + node files, odom through the node's conversion).
+    res = replay_controller(node_lockstep_bag)
+    n = 8 * 50 + 1          # t_0 .. t_400, the last state is answered too
+    assert res.steps == res.matched == n
+    np.testing.assert_allclose(res.t, np.arange(n) * 0.02, rtol=0, atol=1e-12)
+    assert np.max(np.abs(res.tau_recorded)) > 1.0
+    assert res.max_abs_diff <= 1e-12, res.summary()
+
+
+@pytest.mark.ros
+def test_replay_of_real_bag_detects_changed_gain(node_lockstep_bag: Path,  # noqa: F811
+                                                 tmp_path: Path) -> None:
+    from auv_dive_bag.reader import open_bag
+    k1 = yaml.safe_load(open_bag(node_lockstep_bag).run_config['controller_params'])[
+        'auv_dive_controller']['ros__parameters']['k1']
+    res = replay_controller(node_lockstep_bag,
+                            params_file=_other_gain_file(node_lockstep_bag, tmp_path,
+                                                         1.1 * k1))
+    assert res.max_abs_diff > 1e-3, res.summary()
+    # A different reference is detected too.
+    from auv_dive_control.reference import SinusoidReference
+    res = replay_controller(node_lockstep_bag, reference=SinusoidReference(10.0, 3.0, 0.21))
+    assert res.max_abs_diff > 1e-3
+
+
+def test_replay_safe_state_on_bad_state(lockstep_bag: Path, tmp_path: Path) -> None:
+    # A NaN odom is answered with zero torque (the node's safe state), the rest replays.
+    from auv_dive_bag.msgdefs import deserialize, serialize
+    from auv_dive_bag.reader import open_bag
+    from auv_dive_bag.writer import BagWriter
+    src = open_bag(lockstep_bag)
+    with BagWriter(tmp_path / 'bad', run_config=src.run_config) as w:
+        ids = {t: w.add_topic(t, i.msgtype, i.qos) for t, i in src.topics.items()}
+        for raw in src.messages(['/odom', '/cmd/pitch_torque']):
+            data = raw.data
+            if raw.topic == '/odom' and raw.log_time == 500 * 20_000_000:
+                m = deserialize(data, raw.msgtype)
+                m.pose.pose.position.z = float('nan')
+                data = serialize(m, raw.msgtype)
+            w.write(ids[raw.topic], raw.log_time, data)
+    res = replay_controller(tmp_path / 'bad')
+    assert res.steps == 1000
+    np.testing.assert_array_equal(res.tau_replay[:500], res.tau_recorded[:500])
+    assert res.tau_replay[500] == 0.0 != res.tau_recorded[500]
+    assert np.all(np.isfinite(res.tau_replay[501:]))
+    assert np.max(np.abs(res.tau_replay[501:])) > 0.1      # control resumed
 
 
 def test_replay_needs_state_and_command_topics(small_bag: Path) -> None:

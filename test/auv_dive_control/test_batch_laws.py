@@ -27,6 +27,10 @@ CONFIGS = [
     ('robust', {'compensated': False, 'accel_tau': 0.0}),
     ('paper', {'derivatives': 'filter', 'tau_max': 3.5, 'adapt.leakage_sign': 1}),
     ('paper', {'theta_max': 0.1, 'q_max': 0.05}),
+    ('robust', {'compensated': False, 'bias.gamma': 0.5, 'theta_max': 0.1, 'bias.max': 0.05,
+                'bias.init': 0.01}),
+    ('robust', {'z_filter.enabled': False, 'bias.gamma': 0.0}),
+    ('paper', {'bias.gamma': 0.2, 'z_filter.enabled': True, 'z_filter.omega': 2.0}),
     ('backstepping', {}),
     ('backstepping', {'derivatives': 'nominal', 'q_max': 0.05}),
     ('backstepping', {'compensated': False}),
@@ -36,8 +40,10 @@ CONFIGS = [
 ]
 
 
-def _states(seed: int, n: int, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                     np.ndarray]:
+Arrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _states(seed: int, n: int, steps: int) -> Arrays:
     """Random but smooth trajectories (random walks) wide enough to hit every clip."""
     rng = np.random.default_rng(seed)
     eta = np.zeros((steps, 6, n))

@@ -64,7 +64,8 @@ def test_robust_beats_baselines_under_coefficient_errors() -> None:
         for law in rms:
             m = compute_metrics(run_scenario(make_controller(_params(law)), cfg,
                                              vehicle=vehicle))
-            rms[law].append(m['rms_e_z'])
+            # a diverged run (or one stopped early, rms NaN) counts as infinitely bad
+            rms[law].append(np.inf if m['diverged'] else m['rms_e_z'])
             div[law].append(m['diverged'])
     r = np.array(rms['robust'])
     assert not any(div['robust']) and r.max() < 0.10, r      # measured 0.065 .. 0.074 m

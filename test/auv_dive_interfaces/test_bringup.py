@@ -129,8 +129,9 @@ def test_bringup_end_to_end(tmp_path: Path, ros_env: dict, capsys) -> None:
     assert 'real-time factor' in out and 'RMS e_z' in out
     from auv_dive_bag.report import run_log_from_bag
     log = run_log_from_bag(tmp_path / 'run' / 'bag')
-    # Every control period of the run is in the bag with its command.
-    assert len(log.columns['t']) == 601
-    assert np.all(np.isfinite(log.columns['tau_cmd'][:600]))
+    # Every control period of the run (t_0 .. t_599; the final state at t = 12 s starts
+    # no period and is left out) is in the bag with its command.
+    assert len(log.columns['t']) == 600
+    assert np.all(np.isfinite(log.columns['tau_cmd']))
     assert (tmp_path / 'run' / 'summary.txt').exists()
     assert list((tmp_path / 'run' / 'plots').glob('*.png'))
