@@ -56,6 +56,18 @@ class ReplayResult:
     wall_time: float           # s spent stepping the controller
     internals: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     internal_names: tuple[str, ...] = ()
+    dt: float = 0.0            # control period used, s
+
+    @property
+    def gaps(self) -> int:
+        """Breaks in the state stream (a step of more than 1.5 dt): lost or missing states.
+
+        The controller after a gap has not seen what the recorded one saw, so commands
+        after it are not expected to match.
+        """
+        if len(self.t) < 2 or not self.dt > 0:
+            return 0
+        return int(np.count_nonzero(np.diff(self.t) > 1.5 * self.dt))
 
     @property
     def matched(self) -> int:
@@ -92,11 +104,13 @@ class ReplayResult:
         return (f'controller replay ({self.law}): {self.steps} states, {self.matched} '
                 f'matched commands; max |tau_replay - tau_recorded| = '
                 f'{self.max_abs_diff:.3e} N m at t = {self.t_max_diff:.3f} s '
-                f'(max |tau| {scale:.3g} N m); {self.speed:.0f}x real time')
+                f'(max |tau| {scale:.3g} N m); {self.speed:.0f}x real time'
+                + (f'; WARNING: {self.gaps} gap(s) in the state stream (states lost or '
+                   'not recorded): commands after a gap cannot match' if self.gaps else ''))
 
 
 def _embedded(bag: Bag, key: str) -> dict[str, Any] | None:
-    """The node section of an embedded parameter file as a flat dict (None if absent)."""
+    """Return the node section of an embedded parameter file, flat (None if absent)."""
     from auv_dive_control import params as cparams
 
     text = bag.run_config.get(key)
@@ -139,7 +153,7 @@ def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any
 
 
 def node_parameters(bag: Bag) -> dict[str, Any]:
-    """The controller node's parameters as embedded: law file overlaid with the node file.
+    """Return the controller node's embedded parameters: law file, then the node file.
 
     Node-level entries missing from both take the node's defaults only when the node file
     is embedded (``{}`` if no controller file is embedded at all).
@@ -156,7 +170,7 @@ def node_parameters(bag: Bag) -> dict[str, Any]:
 
 
 def has_node_parameters(bag: Bag) -> bool:
-    """True if the bag embeds the controller node's own parameter file."""
+    """Return True if the bag embeds the controller node's own parameter file."""
     return bool(bag.run_config.get('controller_node_params'))
 
 
@@ -186,7 +200,7 @@ def scenario(bag: Bag) -> Any | None:
 
 
 def simulator_parameters(bag: Bag) -> dict[str, Any]:
-    """The simulator's embedded parameter file as a flat dict ({} if not embedded)."""
+    """Return the simulator's embedded parameters as a flat dict ({} if not embedded)."""
     import yaml
 
     text = bag.run_config.get('simulator_params')
@@ -202,7 +216,7 @@ def simulator_parameters(bag: Bag) -> dict[str, Any]:
 
 
 def control_period(bag: Bag) -> float | None:
-    """The controller's period, s: node ``rate_hz`` if embedded, else the scenario's."""
+    """Return the control period, s: 1/``rate_hz`` of the node file, else the scenario's."""
     if has_node_parameters(bag):
         return 1.0 / float(node_parameters(bag)['rate_hz'])
     cfg = scenario(bag)
@@ -330,7 +344,7 @@ class TopicReference:
         self._hold: float | None = None
 
     def at(self, t: float, log_time: int, z: float) -> Any:
-        """Reference for the state at t (s), logged at ``log_time`` (ns), at depth z (m)."""
+        """Return the reference for the state at t (s), logged at ``log_time`` (ns), z (m)."""
         from auv_dive_control.reference import ReferencePrefilter
 
         if self.filter is None:
@@ -343,6 +357,7 @@ class TopicReference:
         return self.filter.step(target, self.dt)
 
     def __call__(self, t: float) -> Any:
+        """Return the reference at t (s) without a log time (first set-point's depth)."""
         return self.at(t, -1, self.points[0][1] if self.points else 0.0)
 
 
@@ -435,4 +450,5 @@ def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = No
             frozen = True
             tau[k] = 0.0
     wall = time.perf_counter() - start
-    return ReplayResult(str(params.get('law', 'robust')), t, tau, rec, n, wall, ints, names)
+    return ReplayResult(str(params.get('law', 'robust')), t, tau, rec, n, wall, ints, names,
+                        float(dt))

@@ -200,6 +200,8 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
     out = log.finish()
     if free_running:
         out.meta.update(states_before_first_step=skipped, internals_held=filled)
+    if len(out) > 1:
+        out.meta['gaps'] = int(np.count_nonzero(np.diff(out['t']) > 1.5 * period))
     if not len(out):
         msg = f'bag {str(bag.path)!r}: no readable {ODOM} messages'
         raise ReplayError(msg)
@@ -209,7 +211,7 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
 
 
 def _reference(bag: Bag, cfg: Any) -> Any:
-    """The sinusoid the controller followed (node file if embedded, else the scenario)."""
+    """Return the sinusoid the controller followed (node file if embedded, else scenario)."""
     from auv_dive_control.reference import SinusoidReference
 
     if has_node_parameters(bag):
@@ -232,7 +234,7 @@ def _law(bag: Bag) -> str:
 
 
 def effective_transient(log: Any, transient: float | None = None) -> tuple[float, str]:
-    """The transient (s) the metrics skip, and a note when it had to be shortened.
+    """Return the transient (s) the metrics skip, and a note when it had to be shortened.
 
     A run that ends before the scenario's transient (a short test run) would have no
     steady-state samples (a blank table that calls the run diverged); then the first
@@ -272,6 +274,9 @@ def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] |
         results[label] = compute_metrics(log, value)
         if note:
             notes.append(note)
+        if log.meta.get('gaps'):
+            notes.append(f'WARNING: {label} has {log.meta["gaps"]} gap(s) in its state '
+                         'stream (states lost or not recorded)')
     table = '\n'.join([format_table(results)] + notes)
     plots = plot_all(logs, out_dir) if out_dir is not None else []
     return table, plots

@@ -71,6 +71,23 @@ def _clip(x: np.ndarray, lim: float) -> np.ndarray:
     return np.minimum(np.maximum(x, -lim), lim)
 
 
+def _column_sums(a: np.ndarray) -> np.ndarray:
+    """
+    Sum a (m, n) array over axis 0 in a fixed pairwise order, whatever n and the layout.
+
+    numpy's own reduction picks its order from the shape (n = 1, 2 or 40 give different
+    roundings), which would make a vehicle's result depend on its batch; this tree of
+    element-wise adds does not.
+    """
+    while a.shape[0] > 1:
+        h = a.shape[0] // 2
+        s = a[:h] + a[h:2 * h]
+        if a.shape[0] % 2:
+            s[0] += a[2 * h]
+        a = s
+    return a[0]
+
+
 class BatchBasis:
     """(4.1) for ``n`` plants into one reused (68, n) buffer (rows = ``BASIS_NAMES``)."""
 
@@ -344,7 +361,7 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
         w += self._wtmp
         if self._proj:
             np.multiply(w, w, out=self._wtmp)
-            norm = np.sqrt(self._wtmp.sum(axis=0))
+            norm = np.sqrt(_column_sums(self._wtmp))
             w *= np.where(norm > self._w_max, self._w_max / np.maximum(norm, self._w_max), 1.0)
         if self._w0 != 0.0:
             w += self._w0
@@ -385,7 +402,7 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
         v_q = e_q - self._xi_q
         phi = self.basis.evaluate(roll, theta, nu, self._nu_dot)
         np.multiply(self._w, phi, out=self._wtmp)
-        w_phi = self._wtmp.sum(axis=0)
+        w_phi = _column_sums(self._wtmp)
         t3 = np.tanh(e_q / self._sig3)
         tau = -self._k3 * e_q - v_th - w_phi - 0.5 * l3 * e_q - l5 * t3    # (3.15)
         if self._use_rho:
@@ -441,7 +458,7 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
         for name, value in (('e_z', e_z_meas), ('e_theta', e_th), ('e_q', e_q),
                             ('theta_d', th_c), ('q_d', q_c), ('theta_d_dot', th_c_dot),
                             ('q_d_dot', q_c_dot), ('rho_hat', self._rho),
-                            ('W_norm', np.sqrt(self._wtmp.sum(axis=0))), ('W_phi', w_phi),
+                            ('W_norm', np.sqrt(_column_sums(self._wtmp))), ('W_phi', w_phi),
                             ('tau_raw', tau), ('tau_cmd', tau_cmd), ('saturated', saturated),
                             ('adapting', adapting), ('e_z_f', e_z), ('d_hat', self._d_hat)):
             last[ix[name]] = value

@@ -56,6 +56,10 @@ NODE_PARAMS = (
               'the simulator in lockstep) instead of on a timer', read_only=True),
     NodeParam('state_timeout', 0.5, float, 'no state for this long (steady clock) -> safe '
               'state', 0.0, 3600.0, 's', True),
+    NodeParam('state_reliability', 'reliable', str, "QoS reliability of the odom "
+              "subscription: 'reliable' (every sample; lockstep needs it) or 'best_effort' "
+              "(also matches a navigation filter that publishes sensor-data QoS)",
+              choices=('reliable', 'best_effort'), read_only=True),
     NodeParam('torque_frame', topics.FRAME_BASE_LINK, str, 'frame of cmd/pitch_torque '
               '(base_link: FLU, torque.y = -tau; base_link_frd: torque.y = tau)',
               choices=(topics.FRAME_BASE_LINK, topics.FRAME_BASE_LINK_FRD)),
@@ -133,7 +137,8 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                qos.DIAGNOSTICS)
         self._wait_for(parse_wait_spec(p['wait_for_subscribers']), p['start_timeout'])
-        self.create_subscription(Odometry, topics.ODOM, self._on_state, qos.STATE)
+        state_qos = qos.STATE if p['state_reliability'] == 'reliable' else qos.STATE_BEST_EFFORT
+        self.create_subscription(Odometry, topics.ODOM, self._on_state, state_qos)
         self.create_subscription(Float64, topics.REFERENCE_DEPTH, self._on_reference,
                                  qos.REFERENCE)
         if p['use_achieved_torque']:

@@ -189,7 +189,9 @@ class SimulatorNode(Node):
         self._t_first = self._t_start
         self._start_timer = self.create_timer(0.01, self._on_start, clock=self._steady)
         self._tick_timer = None
-        watch = min(0.05, p['command_timeout'] / 5.0)
+        # fine enough to detect the timeout promptly and, once timed out, to keep the
+        # lockstep run going at one control period per period of wall time
+        watch = min(0.05, p['command_timeout'] / 5.0, self.period)
         self._watch_timer = self.create_timer(watch, self._on_watchdog, clock=self._steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         self.get_logger().info(

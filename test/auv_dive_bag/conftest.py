@@ -54,7 +54,7 @@ def write_bag(path: Path, n: int = 200, compression: str = 'zstd', chunk_size: i
 
 @pytest.fixture
 def small_bag(tmp_path: Path) -> Path:
-    """A finished 200 + 100 message bag."""
+    """Return a finished 200 + 100 message bag."""
     path = tmp_path / 'small'
     write_bag(path)
     return path

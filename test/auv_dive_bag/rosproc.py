@@ -94,5 +94,5 @@ def publisher(env: dict[str, str], out: Path, *args: str) -> Proc:
 
 
 def sent(out: Path) -> dict[str, list[list[int]]]:
-    """What the test publisher published: {topic: [[k, stamp_ns], ...]}."""
+    """Return what the test publisher published: {topic: [[k, stamp_ns], ...]}."""
     return json.loads(out.read_text())['sent']

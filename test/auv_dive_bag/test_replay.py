@@ -118,3 +118,22 @@ def test_replay_without_embedded_params_is_named(lockstep_bag: Path, tmp_path: P
             w.write(ids[raw.topic], raw.log_time, raw.data)
     with pytest.raises(ReplayError, match='embeds no controller parameter file'):
         replay_controller(tmp_path / 'bare')
+
+
+def test_replay_names_gaps_in_the_state_stream(lockstep_bag: Path, tmp_path: Path) -> None:
+    # 1 s of states and commands lost (as when a recorder falls behind its publishers).
+    from auv_dive_bag.reader import open_bag
+    from auv_dive_bag.report import report
+    from auv_dive_bag.writer import BagWriter
+    src = open_bag(lockstep_bag)
+    with BagWriter(tmp_path / 'gap', run_config=src.run_config) as w:
+        ids = {t: w.add_topic(t, i.msgtype, i.qos) for t, i in src.topics.items()}
+        for raw in src.messages():
+            if not 5e9 <= raw.log_time < 6e9:
+                w.write(ids[raw.topic], raw.log_time, raw.data)
+    res = replay_controller(tmp_path / 'gap')
+    assert res.steps == 950 and res.gaps == 1
+    assert 'WARNING: 1 gap(s)' in res.summary()
+    assert res.max_abs_diff > 1e-3          # the controller after the gap differs
+    table, _ = report([tmp_path / 'gap'], transient=5.0)
+    assert 'WARNING: gap (robust) has 1 gap(s)' in table

@@ -85,7 +85,7 @@ def test_batched_is_the_default_and_single_runs_stay_selectable(tmp_path: Path) 
     assert spec.run_function == DEFAULT_RUN_FUNCTION
     data = yaml.safe_load(path.read_text())
     data['run_function'] = 'auv_dive_campaign.closed_loop:run'
-    path.write_text(yaml.safe_dump(data))
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
     spec_single = load_campaign(path)
     assert spec_single.run_function == 'auv_dive_campaign.closed_loop:run'
     with LocalBackend(1) as pool:
@@ -94,7 +94,8 @@ def test_batched_is_the_default_and_single_runs_stay_selectable(tmp_path: Path) 
     rows_s = execute_batch(make_tasks(spec_single))
     assert len(rows_b) == len(rows_s) == 8
     for rb, rs in zip(sorted(rows_b, key=lambda r: r['run_index']), rows_s):
-        assert (rb['run_index'], rb['status']) == (rs['run_index'], rs['status'])
+        assert [rb[k] for k in ('run_index', 'controller', 'seed', 'status')] == [
+            rs[k] for k in ('run_index', 'controller', 'seed', 'status')]
         np.testing.assert_allclose(rb['rms_depth_error_m'], rs['rms_depth_error_m'],
                                    rtol=1e-9)
 

@@ -220,3 +220,30 @@ def test_depth_reference_from_topic_through_prefilter(config_dir: Path, tmp_path
     tk = 0.02 * np.arange(1, 101)
     expected = 10.0 + 3.0 * (1.0 - np.exp(-w * tk) * (1.0 + w * tk + (w * tk) ** 2 / 2))
     np.testing.assert_allclose(z_d, expected, rtol=0, atol=1e-9)
+
+
+def test_best_effort_navigation_source(config_dir: Path, tmp_path: Path,
+                                       ros_env: dict) -> None:
+    """A nav filter publishing sensor-data QoS (best effort) drives the controller only
+    when ``state_reliability: best_effort``; the reliable default does not match it."""
+    for reliability, expect_match in (('reliable', False), ('best_effort', True)):
+        extra = _params_file(tmp_path, f'    rate_hz: 50.0\n    state_reliability: '
+                             f'{reliability}\n', name=f'ctl_{reliability}.yaml')
+        with Probe() as probe:
+            cmds = probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
+            pub = probe.publisher(topics.ODOM, Odometry, qos.STATE_BEST_EFFORT)
+            proc = _start(config_dir, tmp_path, ros_env, extra)
+            try:
+                assert probe.wait_for(lambda: len(cmds) > 0, 30), proc.output()
+                time.sleep(0.5)   # discovery settles: a reliable reader never matches
+                assert (pub.get_subscription_count() > 0) == expect_match
+                t = 0.0
+                for _ in range(25):
+                    t += 0.02
+                    pub.publish(_state(t, z=11.0))
+                    time.sleep(0.02)
+                time.sleep(0.1)
+                live = any(m.wrench.torque.y != 0.0 for _, m in cmds[-10:])
+                assert live == expect_match, (reliability, cmds[-3:])
+            finally:
+                assert proc.stop() == 0, proc.output()
