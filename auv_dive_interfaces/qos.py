@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
-__all__ = ['STREAM_DEPTH', 'STATE', 'STATE_BEST_EFFORT', 'COMMAND', 'CLOCK', 'INTERNALS', 'DIAGNOSTICS', 'REFERENCE',
-           'for_topic']
+__all__ = ['STREAM_DEPTH', 'STATE', 'STATE_BEST_EFFORT', 'COMMAND', 'CLOCK', 'INTERNALS',
+           'DIAGNOSTICS', 'REFERENCE', 'for_topic']
 
 # Publisher history of the per-period streams (see above), samples.
 STREAM_DEPTH = 1000
