@@ -14,7 +14,11 @@ preallocated (steps, n) columns, turned into one `RunLog` per vehicle for the me
 the end. The loop mirrors `auv_dive_control.scenario.run_scenario` (state as
 `measurement_to_state`: velocity over ground, achieved torque); a test checks both paths
 agree. The tasks of one call must share the scenario timing (duration, rates), reference
-and actuator mode; other tasks (and the 3-state model) run one at a time.
+and actuator mode; other tasks, the 3-state model and groups of fewer than `MIN_BATCH`
+tasks (where the vectorised loop's fixed cost per step does not pay) run one at a time.
+A run's metrics do not depend on the other vehicles of its vectorised batch (bit for
+bit, tested); between the vectorised and the one-at-a-time path they agree to rounding
+(about 1e-13 relative over 600 s).
 
 A vehicle whose law input turns non-finite makes `run` raise (the single-run path raises
 there too), so the runner retries the batch run by run and stores the same rows.
@@ -30,9 +34,11 @@ import numpy as np
 from . import closed_loop
 from .closed_loop import check_controller_file, check_scenario, coefficient_names
 
-__all__ = ['BatchPlant', 'NOISE_BLOCK', 'body_velocity_over_ground_batch',
+__all__ = ['BatchPlant', 'MIN_BATCH', 'NOISE_BLOCK', 'body_velocity_over_ground_batch',
            'check_controller_file', 'check_scenario', 'coefficient_names', 'run']
 
+#: fewest tasks of one timing that `run` steps together (fewer run one at a time)
+MIN_BATCH = 24
 #: control steps of sensor noise drawn per vehicle at once
 NOISE_BLOCK = 256
 #: noise draws per measurement (eta 6, nu 6, z_dot 1, nu_dot 6), `SensorNoise.apply` order
@@ -327,14 +333,22 @@ def _key(task: Any) -> str:
             f'{cfg.actuator_mode}:{cfg.ref_mean}:{cfg.ref_amplitude}:{cfg.ref_omega}')
 
 
-def run(tasks: Sequence[Any]) -> list[Any]:
-    """Run a batch of campaign tasks; the same outcomes as `closed_loop.run` per task."""
+def run(tasks: Sequence[Any], min_batch: int | None = None) -> list[Any]:
+    """
+    Run a batch of campaign tasks; the same outcomes as `closed_loop.run` per task.
+
+    Tasks sharing a timing go through one vectorised loop when there are at least
+    ``min_batch`` of them (default `MIN_BATCH`); fewer, and the 3-state model, run one at
+    a time (the vectorised loop's fixed cost per control step only pays from about 20
+    vehicles on).
+    """
+    least = MIN_BATCH if min_batch is None else max(2, int(min_batch))
     groups: dict[str, list[int]] = {}
     for i, t in enumerate(tasks):
         groups.setdefault(_key(t), []).append(i)
     out: list[Any] = [None] * len(tasks)
     for key, members in groups.items():
-        if key.startswith('diving3') or len(members) == 1:
+        if key.startswith('diving3') or len(members) < least:
             for i in members:
                 out[i] = closed_loop.run(tasks[i])
             continue

@@ -385,19 +385,24 @@ class Plant:
         kprop, xprop = p.Kprop, p.Xprop
         cn, ce, cd = self._current
         x, ds, dr, integral = self._x, self._ds, self._dr, self._speed_int
-        consts, heave, rudder, speed = p.constants, self._heave_gain, cmd.rudder, cmd.speed
+        # Python floats only: a numpy scalar in the command (e.g. a law's np.float64
+        # output) would make every operation of the float hot path about 3x slower.
+        rudder, speed = float(cmd.rudder), float(cmd.speed)
+        stern_plane = None if cmd.stern_plane is None else float(cmd.stern_plane)
+        pitch_torque = None if cmd.pitch_torque is None else float(cmd.pitch_torque)
+        consts, heave = p.constants, self._heave_gain
         xuu, kp, ki, thrust_max = p.Xuu, c.speed_kp, c.speed_ki, c.thrust_max
         tau_ideal = 0.0
         for _ in range(n):
             u_rel = self._surge_rel(x)
-            if cmd.stern_plane is not None:
-                ds_cmd = cmd.stern_plane
-            elif cmd.pitch_torque is None:
+            if stern_plane is not None:
+                ds_cmd = stern_plane
+            elif pitch_torque is None:
                 ds_cmd = 0.0
             elif ideal:
-                ds_cmd, tau_ideal = 0.0, cmd.pitch_torque
+                ds_cmd, tau_ideal = 0.0, pitch_torque
             else:
-                ds_cmd = stern_plane_for_torque(cmd.pitch_torque, u_rel, p.Muu_ds,
+                ds_cmd = stern_plane_for_torque(pitch_torque, u_rel, p.Muu_ds,
                                                 c.fin_speed_floor)
             if ds != ds_cmd:  # a settled fin stays put (fin_step would return it)
                 ds = fin_step(ds, ds_cmd, dt, limit, rate, lag)

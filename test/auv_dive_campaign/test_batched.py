@@ -55,7 +55,7 @@ def test_batched_laws_reproduce_single_runs(tmp_path: Path) -> None:
     from auv_dive_campaign.closed_loop import run
     tasks = make_tasks(load_campaign(_campaign(tmp_path, draws=4, duration=60.0,
                                                bound=1.0)))
-    together = batched.run(tasks)
+    together = batched.run(tasks, min_batch=2)
     single = [run(t) for t in tasks]
     _assert_same(single, together, tasks)
     status = {o.status for o in together}
@@ -67,19 +67,31 @@ def test_batched_laws_reproduce_single_runs(tmp_path: Path) -> None:
     assert len(set(rms.values())) == len(rms)
 
 
+def test_outcomes_do_not_depend_on_the_batch(tmp_path: Path) -> None:
+    """Bit for bit: a run gives the same metrics in any batch (size, neighbours, order)."""
+    tasks = make_tasks(load_campaign(_campaign(tmp_path, draws=3, duration=20.0)))
+    full = batched.run(tasks, min_batch=2)
+    for sub in (tasks[:5], tasks[::-1][:6], tasks[1:3]):
+        for t, o in zip(sub, batched.run(sub, min_batch=2)):
+            ref = full[tasks.index(t)]
+            assert (o.status, o.message) == (ref.status, ref.message)
+            for k, v in ref.metrics.items():
+                np.testing.assert_equal(o.metrics[k], v, err_msg=f'{t.controller} {k}')
+
+
 def test_adaptive_internals_reach_the_metrics(tmp_path: Path) -> None:
     """max ||W_hat|| and max L_hat come from the batch law's estimates, as single runs."""
     from auv_dive_campaign.closed_loop import run
     tasks = [t for t in make_tasks(load_campaign(_campaign(tmp_path, draws=2, duration=30.0)))
              if t.controller in ('robust', 'paper')]
-    together = batched.run(tasks)
+    together = batched.run(tasks, min_batch=2)
     _assert_same([run(t) for t in tasks], together, tasks)
     for o in together:
         assert o.metrics['ctl.max_W_norm'] > 0.0 and o.metrics['ctl.max_L'] > 0.0
 
 
 def test_batched_is_the_default_and_single_runs_stay_selectable(tmp_path: Path) -> None:
-    path = _campaign(tmp_path, draws=2, duration=20.0)
+    path = _campaign(tmp_path, draws=6, duration=20.0)
     spec = load_campaign(path)
     assert DEFAULT_RUN_FUNCTION == 'auv_dive_campaign.batched:run'
     assert spec.run_function == DEFAULT_RUN_FUNCTION
@@ -89,10 +101,10 @@ def test_batched_is_the_default_and_single_runs_stay_selectable(tmp_path: Path) 
     spec_single = load_campaign(path)
     assert spec_single.run_function == 'auv_dive_campaign.closed_loop:run'
     with LocalBackend(1) as pool:
-        run_campaign(spec, tmp_path / 'b', pool, batch_size=8, progress=False)
+        run_campaign(spec, tmp_path / 'b', pool, batch_size=24, progress=False)
     rows_b = storage.read_results(tmp_path / 'b').to_pylist()
     rows_s = execute_batch(make_tasks(spec_single))
-    assert len(rows_b) == len(rows_s) == 8
+    assert len(rows_b) == len(rows_s) == 24 >= batched.MIN_BATCH
     for rb, rs in zip(sorted(rows_b, key=lambda r: r['run_index']), rows_s):
         assert [rb[k] for k in ('run_index', 'controller', 'seed', 'status')] == [
             rs[k] for k in ('run_index', 'controller', 'seed', 'status')]
@@ -112,10 +124,23 @@ def test_non_finite_input_falls_back_to_single_runs(tmp_path: Path, monkeypatch)
         return eta, nu, z_dot
 
     monkeypatch.setattr(batched.BatchPlant, 'measure_all', poisoned)
+    monkeypatch.setattr(batched, 'MIN_BATCH', 2)    # the runner's call goes vectorised
     with pytest.raises(ValueError, match='controller input nu is not finite'):
-        batched.run(tasks)
+        batched.run(tasks, min_batch=2)
     rows = execute_batch(tasks)                     # the fallback: one run at a time
     assert [r['status'] for r in rows] == ['ok'] * len(tasks)
+
+
+def test_small_batches_run_one_at_a_time(tmp_path: Path, monkeypatch) -> None:
+    from auv_dive_campaign import closed_loop
+    tasks = make_tasks(load_campaign(_campaign(tmp_path, draws=2, duration=4.0)))
+    calls = []
+    real = closed_loop.run
+    monkeypatch.setattr(closed_loop, 'run', lambda t: calls.append(t) or real(t))
+    assert batched.MIN_BATCH > len(tasks)
+    single = batched.run(tasks)
+    assert calls == tasks
+    _assert_same(single, batched.run(tasks, min_batch=2), tasks)
 
 
 def test_body_velocity_over_ground_batch_matches_frames() -> None:

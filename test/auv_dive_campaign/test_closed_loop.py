@@ -168,7 +168,7 @@ def test_batched_plants_match_single_runs(tmp_path: Path) -> None:
     data['divergence'] = {'max_depth_error': 0.3}
     path.write_text(yaml.safe_dump(data))
     tasks = make_tasks(load_campaign(path))
-    together = batched.run(tasks)
+    together = batched.run(tasks, min_batch=2)
     assert batched.run.batched
     for task, b in zip(tasks, together):
         a = run(task)

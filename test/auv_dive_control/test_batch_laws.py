@@ -173,3 +173,21 @@ def test_bad_input_named_and_state_untouched() -> None:
         make_batch_controller(type(params)('nope', params.values), 2)
     with pytest.raises(ValueError, match='n >= 1'):
         make_batch_controller(params, 0)
+
+
+@pytest.mark.parametrize('law', ['robust', 'paper', 'backstepping', 'pid'])
+def test_result_of_a_plant_does_not_depend_on_its_batch(law: str) -> None:
+    """Bit for bit: plant i gives the same torques alone, in a pair, or among six."""
+    params = validate(defaults(law))
+    eta, nu, z_dot, tau_ach = _states(9, N, 200)
+    ref_fn = SinusoidReference()
+    runs = {}
+    for sub in ((0,), (0, 1), tuple(range(N))):
+        batch = make_batch_controller(params, len(sub))
+        idx = list(sub)
+        runs[sub] = np.array([batch.step(eta[k][:, idx], nu[k][:, idx], z_dot[k, idx],
+                                         ref_fn(k * DT), DT, tau_ach[k, idx])[0]
+                              for k in range(200)])
+    full = runs[tuple(range(N))]
+    np.testing.assert_array_equal(runs[(0,)], full)
+    np.testing.assert_array_equal(runs[(0, 1)], full)
