@@ -15,9 +15,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-import yaml
 
 from auv_dive_control.errors import ParameterError
+from auv_dive_sim.yaml_file import read_yaml
 
 __all__ = ['LAWS', 'NODE_NAME', 'ParamSpec', 'ControllerParams', 'schema', 'validate',
            'defaults', 'load_params_file', 'flatten', 'to_ros_yaml']
@@ -404,16 +404,7 @@ def load_params_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, 
 
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        msg = f'cannot read controller params file {path}: {exc}'
-        raise ParameterError(msg) from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        msg = f'invalid YAML in controller params file {path}: {exc}'
-        raise ParameterError(msg) from exc
+    data = read_yaml(path, 'controller params file', ParameterError)
     if not isinstance(data, dict):
         msg = f'{path}: expected a mapping of node names, got {type(data).__name__}'
         raise ParameterError(msg)

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import yaml
 
 from auv_dive_sim.actuators import (fin_pitch_moment, fin_step, propeller_roll_torque,
                                     speed_hold, stern_plane_for_torque)
@@ -21,6 +20,7 @@ from auv_dive_sim.disturbances import SensorNoise, heave_disturbance
 from auv_dive_sim.errors import ConfigError
 from auv_dive_sim.integrators import rk4_step_list
 from auv_dive_sim.paths import resolve_config
+from auv_dive_sim.yaml_file import read_yaml
 from auv_dive_sim.remus100 import (Remus100Params, load_params, pitch_terms, rhs_constants,
                                    rhs_list)
 
@@ -169,14 +169,7 @@ class SimConfig:
                   node_name: str = NODE_NAME) -> SimConfig:
         """Load a YAML file: ROS 2 form (``node_name: ros__parameters:`` or ``/**``) or flat."""
         file = Path(path)
-        try:
-            data = yaml.safe_load(file.read_text())
-        except OSError as exc:
-            msg = f'cannot read simulator config {file}: {exc}'
-            raise ConfigError(msg) from exc
-        except yaml.YAMLError as exc:
-            msg = f'invalid YAML in simulator config {file}: {exc}'
-            raise ConfigError(msg) from exc
+        data = read_yaml(file, 'simulator config', ConfigError)
         if isinstance(data, dict):
             for top in (node_name, f'/{node_name}', '/**'):
                 if isinstance(data.get(top), dict) and 'ros__parameters' in data[top]:

@@ -31,10 +31,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import yaml
 
 from auv_dive_sim.errors import ConfigError
 from auv_dive_sim.paths import config_path
+from auv_dive_sim.yaml_file import read_yaml
 
 __all__ = [
     'INPUT_NAMES', 'STATE_NAMES', 'Remus100Params', 'Remus100Batch', 'load_params',
@@ -424,16 +424,7 @@ def load_params(path: str | Path | None = None) -> Remus100Params:
 
     """
     file = config_path('remus100.yaml') if path is None else Path(path)
-    try:
-        text = file.read_text()
-    except OSError as exc:
-        msg = f'cannot read vehicle file {file}: {exc}'
-        raise ConfigError(msg) from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        msg = f'invalid YAML in vehicle file {file}: {exc}'
-        raise ConfigError(msg) from exc
+    data = read_yaml(file, 'vehicle file', ConfigError)
     return params_from_dict(data, source=str(file))
 
 
