@@ -10,6 +10,7 @@ after a SIGKILL (``bag recover PATH`` rebuilds the bag). SIGINT/SIGTERM close th
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from datetime import datetime
@@ -82,6 +83,11 @@ class Recorder(Node):
         d('drain_limit', 200, _desc(
             'messages taken from one reader per callback before serving the others',
             integer_range=[IntegerRange(from_value=0, to_value=100000)]))
+        d('nice', 0, _desc(
+            'raise the niceness of every recorder thread to at least this (Linux), so the '
+            'simulator and controller win the cores in a lockstep run; the deep queues '
+            'absorb the lag',
+            integer_range=[IntegerRange(from_value=0, to_value=19)]))
         d('discovery_period', 0.5, _desc(
             'graph polling period for untyped/all topics and QoS changes, s',
             floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
@@ -249,6 +255,30 @@ class Recorder(Node):
               f'{self.writer.message_count} messages ({counts})', file=sys.stderr, flush=True)
 
 
+def lower_priority(nice: int) -> int:
+    """
+    Raise the niceness of every thread of this process to at least ``nice`` (0..19).
+
+    Linux niceness is per thread, so each task in /proc/self/task is set (threads started
+    later inherit it). Returns how many threads were changed; 0 where unsupported.
+    """
+    if nice <= 0 or not hasattr(os, 'setpriority'):
+        return 0
+    try:
+        tids = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        tids = [0]
+    changed = 0
+    for tid in tids:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+                changed += 1
+        except OSError:
+            continue    # thread gone meanwhile, or not permitted: keep its priority
+    return changed
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT/SIGTERM; return 0, or 2 on a start-up error."""
     rclpy.init(args=args)
@@ -263,6 +293,7 @@ def main(args: list[str] | None = None) -> int:
     # (SystemError) and spins at 100 % CPU without delivering once a timer exists.
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    lower_priority(int(node.get_parameter('nice').value))
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

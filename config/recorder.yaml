@@ -23,6 +23,7 @@ auv_dive_recorder:
     fsync: false                 # fsync at every flush
     queue_depth: 10000           # subscription depth (keep last): 1 s of stall at 10 kHz
     drain_limit: 200             # messages taken per reader per callback
+    nice: 10                     # niceness of the recorder threads (0..19): loop goes first
     discovery_period: 0.5        # s
     controller_params_file: ''   # embedded in the bag (replay/report need it)
     vehicle_params_file: ''

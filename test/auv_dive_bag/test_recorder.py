@@ -182,3 +182,29 @@ def test_sim_time_log_times_follow_clock(ros_env: dict, tmp_path: Path) -> None:
     assert max(abs(x) for x in lag) <= 0.3, lag
     assert log == sorted(log)
     assert sum(1 for x in lag if x <= 0.05) >= 90  # mostly within 5 clock ticks
+
+
+def test_lower_priority_sets_every_thread_niceness(tmp_path: Path) -> None:
+    """lower_priority raises each thread's nice (read back from /proc, field 19) to 7."""
+    import subprocess
+    import sys
+    code = (
+        'import os, threading\n'
+        'from auv_dive_bag.recorder import lower_priority\n'
+        'ev = threading.Event()\n'
+        'th = [threading.Thread(target=ev.wait) for _ in range(3)]\n'
+        '[t.start() for t in th]\n'
+        'n = lower_priority(7)\n'
+        'late = threading.Thread(target=ev.wait); late.start()\n'
+        'nices = [int(open(f"/proc/self/task/{t}/stat").read().rsplit(")", 1)[1].split()[16])\n'
+        '         for t in os.listdir("/proc/self/task")]\n'
+        'print(n, lower_priority(3), *nices)\n'
+        'ev.set()\n')
+    if not Path('/proc/self/task').is_dir():
+        pytest.skip('needs Linux /proc')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, timeout=60).stdout.split()
+    changed, again, nices = int(out[0]), int(out[1]), [int(v) for v in out[2:]]
+    assert changed >= 4            # main thread + 3 workers (+ any interpreter threads)
+    assert again == 0              # never lowers a niceness that is already higher
+    assert len(nices) >= 5 and set(nices) == {7}   # the thread started later inherits it
