@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from auv_dive_control.basis import BASIS_NAMES, BASIS_SIZE, Basis
+from auv_dive_control.depth_filter import DepthFilter
 from auv_dive_control.params import ControllerParams
 from auv_dive_control.reference import Reference
 from auv_dive_control.state import VehicleState
@@ -280,7 +281,9 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         self._sat_mode = v['saturation_adaptation']
         self._proj = bool(v['projection'])
         self._l_max, self._w_max = v['adapt.L_max'], v['w.max_norm']
-        self._zf_on, self._zf_w = bool(v['z_filter.enabled']), v['z_filter.omega']
+        if not hasattr(self, '_zf'):
+            self._zf = DepthFilter(v['z_filter.omega'], v['z_filter.enabled'])
+        self._zf.omega, self._zf.enabled = v['z_filter.omega'], bool(v['z_filter.enabled'])
         self._d_g, self._d_a = v['bias.gamma'], v['bias.alpha']
         self._d0, self._d_max = v['bias.init'], v['bias.max']
         if hasattr(self, '_d_hat'):
@@ -293,17 +296,17 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         self._rho = self._rho0
         self._w[:] = self._w0
         self._d_hat = self._d0
-        self._z_f = 0.0
-        self._zdot_prev = 0.0
+        self._zf.reset()
 
     def _scalar_keys(self) -> tuple[str, ...]:
-        return super()._scalar_keys() + ('_rho', '_d_hat', '_z_f', '_zdot_prev')
+        return super()._scalar_keys() + ('_rho', '_d_hat')
 
     def get_state(self) -> dict:
         """Return a deep copy of every estimate and filter state."""
         out = super().get_state()
         out['L_hat'] = np.array(self._l)
         out['W_hat'] = self._w.copy()
+        out.update(self._zf.get_state())
         return out
 
     def set_state(self, state: dict) -> None:
@@ -311,6 +314,7 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         super().set_state(state)
         self._l = [float(x) for x in state['L_hat']]
         self._w[:] = state['W_hat']
+        self._zf.set_state(state)
 
     @property
     def W_hat(self) -> np.ndarray:  # noqa: N802  (paper's symbol)
@@ -332,15 +336,7 @@ class AdaptiveBackstepping(BacksteppingKinematics):
         sg = self._sgn                               # -1: corrected leakage (erratum 3)
         sig1 = self._sig1
         e_z_meas = z - ref.z_d
-        if self._zf_on:                  # complementary depth filter (trapezoidal z')
-            if self._init:
-                zp = self._z_f + 0.5 * dt * (self._zdot_prev + z_dot)
-                a = self._zf_w * dt / (1.0 + self._zf_w * dt)
-                self._z_f = zp + a * (z - zp)
-            else:
-                self._z_f = z
-            z = self._z_f
-        self._zdot_prev = z_dot
+        z = self._zf.step(z, z_dot, dt)  # complementary depth filter (z if disabled)
         e_z = z - ref.z_d
         s1 = math.tanh(e_z / sig1)
         v_z = e_z - self._xi_z

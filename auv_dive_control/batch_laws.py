@@ -27,6 +27,7 @@ import numpy as np
 
 from auv_dive_control.backstepping import ADAPTIVE_INTERNALS, TRACKED_WEIGHTS
 from auv_dive_control.basis import BASIS_NAMES, BASIS_SIZE
+from auv_dive_control.depth_filter import complementary_step
 from auv_dive_control.nominal import NOMINAL_INTERNALS
 from auv_dive_control.params import ControllerParams
 from auv_dive_control.pid import PID_INTERNALS
@@ -382,9 +383,8 @@ class BatchAdaptiveBackstepping(_BatchKinematics):
         e_z_meas = z - ref.z_d
         if self._zf_on:                  # complementary depth filter (trapezoidal z')
             if self._init:
-                zp = self._z_f + 0.5 * dt * (self._zdot_prev + z_dot)
-                a = self._zf_w * dt / (1.0 + self._zf_w * dt)
-                self._z_f[:] = zp + a * (z - zp)
+                self._z_f[:] = complementary_step(self._z_f, self._zdot_prev, z, z_dot,
+                                                  self._zf_w, dt)
             else:
                 self._z_f[:] = z
             z = self._z_f.copy()
@@ -525,12 +525,19 @@ class BatchPid(_BatchLaw):
         self._v = dict(params.values)
         self._iz = np.zeros(self.n)
         self._ith = np.zeros(self.n)
+        pv = params.values
+        self._zf_on, self._zf_w = bool(pv['z_filter.enabled']), pv['z_filter.omega']
+        self._z_f = np.zeros(self.n)
+        self._zdot_prev = np.zeros(self.n)
         self.reset()
 
     def reset(self) -> None:
-        """Zero the integrators."""
+        """Zero the integrators and the depth filter."""
         self._iz[:] = 0.0
         self._ith[:] = 0.0
+        self._z_f[:] = 0.0
+        self._zdot_prev[:] = 0.0
+        self._zf_init = False
         self._last[...] = 0.0
 
     def step(self, eta: np.ndarray, nu: np.ndarray, z_dot: np.ndarray, ref: Reference,
@@ -539,6 +546,15 @@ class BatchPid(_BatchLaw):
         self._prologue(eta, nu, z_dot, ref, dt)
         v = self._v
         z, theta, q = eta[2], eta[4], nu[4]
+        if self._zf_on:                  # complementary depth filter (as PidAutopilot)
+            if self._zf_init:
+                self._z_f[:] = complementary_step(self._z_f, self._zdot_prev, z, z_dot,
+                                                  self._zf_w, dt)
+            else:
+                self._z_f[:] = z
+                self._zf_init = True
+            z = self._z_f.copy()
+        self._zdot_prev[:] = z_dot
         e_z = z - ref.z_d
         ez_dot = z_dot - ref.z_d_dot
         ff = -ref.z_d_dot / v['u0'] if v['feedforward'] else 0.0

@@ -211,6 +211,13 @@ _PID = (
     _pos('tau_max', 3.5, 'assumed fin authority; output clip', 'N m'),
     _nonneg('int_z_max', 0.3, 'clamp of the depth integrator contribution', 'rad'),
     _nonneg('int_theta_max', 3.0, 'clamp of the pitch integrator contribution', 'N m'),
+    ParamSpec('z_filter.enabled', False, bool,
+              "complementary depth filter: the PID uses z_f, z_f' = z' + "
+              "z_filter.omega (z - z_f) (measured depth rate z'), instead of the raw "
+              "measured depth in e_z (false = unfiltered baseline)"),
+    _pos('z_filter.omega', 0.5,
+         'crossover of the complementary depth filter: depth-sensor noise above it is '
+         "attenuated, the measured depth rate z' is trusted there", 'rad/s'),
 )
 
 # Law-specific defaults over the shared specs.

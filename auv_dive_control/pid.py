@@ -7,13 +7,15 @@ inner loop: pitch error -> torque
 ``tau = sat(-(kp_theta e_theta + ki_theta I_theta + kd_theta q))`` (rate damping on the
 measured q, so ``q_d = 0``). Anti-windup: conditional integration (an integrator holds
 while its loop's output is saturated and the error would push it further) plus clamps
-on each integrator's contribution.
+on each integrator's contribution. With ``z_filter.enabled`` the law uses the complementary
+depth filter's ``z_f`` (:mod:`auv_dive_control.depth_filter`) instead of the measured depth.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from auv_dive_control.backstepping import check_finite
+from auv_dive_control.depth_filter import DepthFilter
 from auv_dive_control.params import ControllerParams
 from auv_dive_control.reference import Reference
 from auv_dive_control.state import VehicleState
@@ -47,10 +49,15 @@ class PidAutopilot:
             raise ValueError(msg)
         self.params = params
         self._v = dict(params.values)
+        omega, on = params.values['z_filter.omega'], bool(params.values['z_filter.enabled'])
+        if not hasattr(self, '_zf'):
+            self._zf = DepthFilter(omega, on)
+        self._zf.omega, self._zf.enabled = omega, on
 
     def reset(self) -> None:
-        """Zero the integrators."""
+        """Zero the integrators and the depth filter."""
         self._iz = 0.0
+        self._zf.reset()
         self._ith = 0.0
         self._last: tuple[float, ...] = (0.0,) * len(PID_INTERNALS)
 
@@ -59,15 +66,16 @@ class PidAutopilot:
         self._frozen = bool(frozen)
 
     def get_state(self) -> dict:
-        """Return a copy of the integrator states."""
+        """Return a copy of the integrator and depth-filter states."""
         return {'I_z': self._iz, 'I_theta': self._ith, 'frozen': self._frozen,
-                'last': tuple(self._last)}
+                'last': tuple(self._last), **self._zf.get_state()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from :meth:`get_state`."""
         self._iz, self._ith = state['I_z'], state['I_theta']
         self._frozen = state['frozen']
         self._last = tuple(state['last'])
+        self._zf.set_state(state)
 
     def internals(self) -> np.ndarray:
         """Return the internals of the last step, ordered as ``internal_names``."""
@@ -78,6 +86,7 @@ class PidAutopilot:
         check_finite(state, ref, dt)
         v = self._v
         z, theta, q = float(state.eta[2]), float(state.eta[4]), float(state.nu[4])
+        z = self._zf.step(z, float(state.z_dot), dt)     # z_f if z_filter.enabled
         e_z = z - ref.z_d
         ez_dot = float(state.z_dot) - ref.z_d_dot
         ff = -ref.z_d_dot / v['u0'] if v['feedforward'] else 0.0

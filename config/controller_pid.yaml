@@ -15,3 +15,6 @@ auv_dive_controller:
     tau_max: 3.5
     int_z_max: 0.3
     int_theta_max: 3.0
+    z_filter:
+      enabled: true
+      omega: 0.5

@@ -37,6 +37,7 @@ CONFIGS = [
     ('pid', {}),
     ('pid', {'feedforward': False, 'theta_max': 0.05, 'tau_max': 0.5}),
     ('pid', {'ki_z': 0.0, 'ki_theta': 0.0}),
+    ('pid', {'z_filter.enabled': True, 'z_filter.omega': 2.0, 'theta_max': 0.1}),
 ]
 
 

@@ -62,26 +62,8 @@ def test_depth_filter_rejects_depth_sensor_noise() -> None:
     assert m_new['rms_tau'] < 0.6 * m_old['rms_tau']
 
 
-def test_complementary_filter_tracks_true_depth_without_lag() -> None:
-    """A ramp z = 10 + 0.3 t with exact z': z_f equals z (no lag), noise is attenuated."""
-    from auv_dive_control.reference import Reference
-    from auv_dive_control.state import VehicleState
-    rng = np.random.default_rng(0)
-    c = _robust()
-    dt, errs = 0.02, []
-    for k in range(3000):
-        t = k * dt
-        z = 10.0 + 0.3 * t
-        eta = np.array([0.0, 0.0, z + 0.01 * rng.standard_normal(), 0.0, 0.0, 0.0])
-        c.step(VehicleState(t, eta, np.array([1.54, 0, 0, 0, 0, 0.0]), 0.3),
-               Reference(10.0 + 0.3 * t, 0.3, 0.0), dt)
-        v = dict(zip(c.internal_names, c.internals()))
-        errs.append(v['e_z_f'])
-    e = np.array(errs[500:])
-    # complementary filter: error std = 0.01 sqrt(a/(2-a)), a = w dt/(1 + w dt)
-    a = 0.5 * dt / (1.0 + 0.5 * dt)
-    np.testing.assert_allclose(np.std(e), 0.01 * np.sqrt(a / (2.0 - a)), rtol=0.25)
-    assert abs(np.mean(e)) < 3e-3
+# The filter's own tests (analytic noise attenuation, no lag on a ramp) are in
+# test_depth_filter.py.
 
 
 def test_paper_defaults_leave_the_law_unchanged() -> None:

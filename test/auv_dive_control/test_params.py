@@ -18,7 +18,11 @@ def test_shipped_files_validate_strictly_and_match_defaults(law: str) -> None:
     flat = load_params_file(CONFIG / f'controller_{law}.yaml')
     p = validate(flat, strict_types=True)
     assert p.law == law
-    assert p.as_dict() == {k: v for k, v in defaults(law).items()}
+    expect = dict(defaults(law))
+    if law == 'pid':    # shipped with the depth filter; schema default false = old baseline
+        assert expect['z_filter.enabled'] is False
+        expect['z_filter.enabled'] = True
+    assert p.as_dict() == expect
 
 
 def test_paper_defaults_are_43() -> None:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from auv_dive_control.laws import make_controller
 from auv_dive_control.reference import Reference
@@ -54,3 +55,29 @@ def test_state_round_trip() -> None:
     a = [c.step(_s(10.4, 0.1, 0.01, 0.0), ref, 0.02) for _ in range(5)]
     c.set_state(st)
     assert [c.step(_s(10.4, 0.1, 0.01, 0.0), ref, 0.02) for _ in range(5)] == a
+
+
+@pytest.mark.slow
+def test_depth_filter_rejects_twice_the_default_sensor_noise() -> None:
+    """2x the simulator's default noise (depth 0.02 m): the filtered PID stays accurate."""
+    from pathlib import Path
+
+    from auv_dive_control.metrics import compute_metrics
+    from auv_dive_control.params import load_params_file, validate
+    from auv_dive_control.scenario import load_scenario, run_scenario
+    from auv_dive_sim.plant import SimConfig
+    config = Path(__file__).resolve().parents[2] / 'config'
+    cfg = load_scenario(config / 'scenario_paper.yaml').replace(duration=200.0,
+                                                                physics_dt=0.02)
+    d = SimConfig()
+    twice = {k: 2.0 * getattr(d, k) for k in (
+        'noise_position_std', 'noise_depth_std', 'noise_attitude_std', 'noise_velocity_std',
+        'noise_rate_std', 'noise_depth_rate_std', 'noise_acceleration_std')}
+    cfg = cfg.replace(sim={**dict(cfg.sim), 'noise_enabled': True, 'noise_seed': 3, **twice})
+    rms = {}
+    for on in (True, False):
+        p = load_params_file(config / 'controller_pid.yaml')
+        p['z_filter.enabled'] = on
+        rms[on] = compute_metrics(run_scenario(make_controller(validate(p)), cfg))['rms_e_z']
+    assert rms[True] < 0.12, rms             # measured about 0.08 m (600 s: 0.076 m)
+    assert rms[False] > 0.3, rms             # measured about 0.4 m (600 s: 0.47 m)

@@ -1,0 +1,97 @@
+"""Complementary depth filter shared by the robust and pid laws."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from auv_dive_control.depth_filter import complementary_step, DepthFilter
+from auv_dive_control.laws import make_controller
+from auv_dive_control.params import load_params_file, validate
+from auv_dive_control.reference import Reference
+from auv_dive_control.state import VehicleState
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+DT = 0.02
+
+
+def test_white_noise_attenuation_matches_analytic_variance() -> None:
+    """Constant depth, exact z' = 0: z_f is an AR(1) of the noise, std s sqrt(a/(2-a))."""
+    rng = np.random.default_rng(1)
+    omega, s, n, steps = 0.5, 0.01, 400, 3000
+    z_f = 10.0 + np.zeros(n)
+    zeros = np.zeros(n)
+    out = np.empty((steps, n))
+    for k in range(steps):
+        z_f = complementary_step(z_f, zeros, 10.0 + s * rng.standard_normal(n), zeros,
+                                 omega, DT)
+        out[k] = z_f
+    a = omega * DT / (1.0 + omega * DT)
+    err = out[1000:] - 10.0                  # after 10 time constants
+    np.testing.assert_allclose(np.std(err), s * np.sqrt(a / (2.0 - a)), rtol=0.05)
+    assert abs(np.mean(err)) < 3e-4
+
+
+def test_no_lag_on_ramp_and_parabola_with_exact_rate() -> None:
+    """Trapezoidal prediction is exact for z' linear in t: z_f = z on every step."""
+    for z_of, zd_of in ((lambda t: 10.0 + 0.3 * t, lambda t: 0.3),
+                        (lambda t: 5.0 - 0.2 * t + 0.01 * t * t, lambda t: -0.2 + 0.02 * t)):
+        f = DepthFilter(0.5)
+        zf = [f.step(z_of(k * DT), zd_of(k * DT), DT) for k in range(3000)]
+        np.testing.assert_allclose(zf, [z_of(k * DT) for k in range(3000)], rtol=0,
+                                   atol=1e-9)
+
+
+def test_ramp_with_noise_is_unbiased_and_attenuated() -> None:
+    """Ramp z = 10 + 0.3 t, exact z', 0.01 m noise: error std as the analytic value."""
+    rng = np.random.default_rng(0)
+    f = DepthFilter(0.5)
+    errs = []
+    for k in range(6000):
+        z = 10.0 + 0.3 * k * DT
+        errs.append(f.step(z + 0.01 * rng.standard_normal(), 0.3, DT) - z)
+    e = np.array(errs[500:])
+    a = 0.5 * DT / (1.0 + 0.5 * DT)
+    np.testing.assert_allclose(np.std(e), 0.01 * np.sqrt(a / (2.0 - a)), rtol=0.2)
+    assert abs(np.mean(e)) < 2e-3
+
+
+def test_first_step_disabled_and_state_round_trip() -> None:
+    f = DepthFilter(2.0)
+    assert f.step(7.0, 0.4, DT) == 7.0           # first step: z_f = z
+    z2 = f.step(7.1, 0.6, DT)
+    zp = 7.0 + 0.5 * DT * (0.4 + 0.6)
+    a = 2.0 * DT / (1.0 + 2.0 * DT)
+    np.testing.assert_allclose(z2, zp + a * (7.1 - zp), rtol=1e-15)
+    saved = f.get_state()
+    z3 = f.step(7.3, 0.5, DT)
+    f.set_state(saved)
+    assert f.step(7.3, 0.5, DT) == z3
+    f.reset()
+    assert f.get_state() == {'z_f': 0.0, 'zdot_prev': 0.0, 'z_f_initialised': False}
+    off = DepthFilter(2.0, enabled=False)
+    assert off.step(3.0, 0.2, DT) == 3.0 and off.zdot_prev == 0.2 and not off.initialised
+
+
+def _drive(controller, name: str, rng: np.random.Generator) -> tuple[list, list]:
+    """Step ``controller`` on a noisy ramp; return its ``name`` internal and DepthFilter's."""
+    f = DepthFilter(0.5)
+    got, want = [], []
+    for k in range(300):
+        t = k * DT
+        z = 10.0 + 0.3 * t + 0.01 * rng.standard_normal()
+        z_dot = 0.3 + 0.005 * rng.standard_normal()
+        ref = Reference(10.0 + 0.25 * t, 0.25, 0.0)
+        controller.step(VehicleState(t, np.array([0.0, 0.0, z, 0.0, -0.2, 0.0]),
+                                     np.array([1.54, 0, 0, 0, 0.01, 0.0]), z_dot), ref, DT)
+        got.append(controller.internals()[controller.internal_names.index(name)])
+        want.append(f.step(z, z_dot, DT) - ref.z_d)
+    return got, want
+
+
+def test_robust_and_pid_use_the_filtered_depth() -> None:
+    """The laws' depth error is exactly z_f - z_d (robust: 'e_z_f', pid: 'e_z')."""
+    for cfg, name in (('controller_robust.yaml', 'e_z_f'), ('controller_pid.yaml', 'e_z')):
+        c = make_controller(validate(load_params_file(CONFIG / cfg)))
+        got, want = _drive(c, name, np.random.default_rng(4))
+        np.testing.assert_array_equal(got, want)
