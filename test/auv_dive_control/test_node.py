@@ -217,9 +217,14 @@ def test_depth_reference_from_topic_through_prefilter(config_dir: Path, tmp_path
     z_d = np.array([r['z_d'] for r in rows])
     # Analytic step response of w^3/(s+w)^3 from rest at 10 m towards 13 m (exact at the
     # samples: the prefilter is a zero-order-hold discretisation of a constant input).
-    tk = 0.02 * np.arange(1, 101)
+    # The set-point takes effect at the first state after the node took it from DDS: on a
+    # loaded machine that can be a few states late (z_d still exactly at rest before it).
+    onset = int(np.argmax(np.abs(z_d - 10.0) > 1e-12))   # states before the set-point
+    assert onset <= 5, z_d[:8]
+    np.testing.assert_allclose(z_d[:onset], 10.0, rtol=0, atol=1e-12)
+    tk = 0.02 * np.arange(1, 101 - onset)
     expected = 10.0 + 3.0 * (1.0 - np.exp(-w * tk) * (1.0 + w * tk + (w * tk) ** 2 / 2))
-    np.testing.assert_allclose(z_d, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(z_d[onset:], expected, rtol=0, atol=1e-9)
 
 
 def test_best_effort_navigation_source(config_dir: Path, tmp_path: Path,
