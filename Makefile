@@ -21,12 +21,12 @@ setup: $(VENV)/.stamp
 RUN := $(OUT)/dive-$(shell date +%Y%m%d-%H%M%S)
 
 dive: setup
-	$(PY) -m auv_dive_interfaces.bringup --out $(RUN)
-	$(PY) -m auv_dive_control.scenario_cli --out $(RUN)/headless
+	$(PY) -m auv_dive_bringup.dive --out $(RUN)
+	$(PY) -m auv_dive_sim.scenario_cli --out $(RUN)/headless
 	@echo "dive: bag, plots and summary in $(RUN)"
 
 headless: setup
-	$(PY) -m auv_dive_control.scenario_cli --out $(OUT)/headless
+	$(PY) -m auv_dive_sim.scenario_cli --out $(OUT)/headless
 
 test: setup
 	$(PY) -m pytest -q

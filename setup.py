@@ -31,8 +31,8 @@ setup(
         'console_scripts': [
             'simulator = auv_dive_sim.node:main',
             'controller = auv_dive_control.node:main',
-            'headless = auv_dive_control.scenario_cli:main',
-            'dive = auv_dive_interfaces.bringup:main',
+            'headless = auv_dive_sim.scenario_cli:main',
+            'dive = auv_dive_bringup.dive:main',
             'recorder = auv_dive_bag.recorder:main',
             'player = auv_dive_bag.player:main',
             'bag = auv_dive_bag.cli:main',

@@ -1,7 +1,7 @@
 """Record a lockstep closed-loop run offline (no DDS) into a bag with the nodes' topics.
 
 Each control instant t_k: the plant's measurement goes out as ``odom`` (ENU/FLU, built
-by ``auv_dive_interfaces.conversions.state_to_odometry``: velocity over ground), ``fins``
+by ``auv_dive_ros.conversions.state_to_odometry``: velocity over ground), ``fins``
 (achieved angles, ``effort[0]`` = achieved pitch moment) and ``sim/truth`` (labels
 ``t, f_q, b, b_inv_f_q, dfz, tau``) as the simulator node publishes them; the
 controller steps on the state read back from the odom message with ``tau_achieved``
@@ -43,11 +43,11 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
 
     from auv_dive_control import params as cparams
     from auv_dive_control.laws import make_controller
-    from auv_dive_control.scenario import load_scenario, make_plant
+    from auv_dive_sim.scenario import load_scenario, make_plant
     from auv_dive_control.state import VehicleState
-    from auv_dive_interfaces import bringup
-    from auv_dive_interfaces import conversions as conv
-    from auv_dive_interfaces import topics
+    from auv_dive_bringup import dive as bringup
+    from auv_dive_ros import conversions as conv
+    from auv_dive_ros import contract
     from auv_dive_sim.plant import ActuatorCommand
 
     from .report import NODE_LABELS
@@ -63,10 +63,10 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
     tc = cfg.control_period
     with tempfile.TemporaryDirectory() as tmp:
         node_file = bringup.write_params_file(
-            Path(tmp) / 'controller_node.yaml', topics.CONTROLLER_NODE,
+            Path(tmp) / 'controller_node.yaml', contract.CONTROLLER_NODE,
             bringup.controller_node_parameters(cfg, lockstep=True))
         sim_file = bringup.write_params_file(Path(tmp) / 'simulator.yaml',
-                                             topics.SIMULATOR_NODE,
+                                             contract.SIMULATOR_NODE,
                                              bringup.sim_parameters(cfg, lockstep=True))
         config = run_config({'controller_params': controller_params_file,
                              'controller_node_params': node_file,
@@ -95,7 +95,7 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
             w.write(c_clock, t_ns, serialize_message(Clock(clock=odom.header.stamp)))
             truth = plant.truth()
             w.write(c_truth, t_ns, serialize_message(conv.labelled_array(
-                topics.SIM_TRUTH_LABELS,
+                contract.SIM_TRUTH_LABELS,
                 [meas.t] + [truth.get(k, float('nan'))
                             for k in ('f_q', 'b', 'b_inv_f_q', 'dfz', 'tau')])))
             f = conv.odometry_to_state_fields(odom)
@@ -115,16 +115,16 @@ def _fins_cdr(t_ns: int, stern_plane: float, rudder: float, moment: float) -> by
     """CDR of the simulator's ``fins`` JointState (rclpy's serialize_message pads it)."""
     import numpy as np
 
-    from auv_dive_interfaces import topics
+    from auv_dive_ros import contract
 
     from .msgdefs import serialize, typestore
 
     ts = typestore().types
     header = ts['std_msgs/msg/Header'](
         ts['builtin_interfaces/msg/Time'](t_ns // 1_000_000_000, t_ns % 1_000_000_000),
-        topics.FRAME_BASE_LINK_FRD)
+        contract.FRAME_BASE_LINK_FRD)
     msg = ts['sensor_msgs/msg/JointState'](
-        header, [topics.JOINT_STERN_PLANE, topics.JOINT_RUDDER],
+        header, [contract.JOINT_STERN_PLANE, contract.JOINT_RUDDER],
         np.array([stern_plane, rudder], dtype=np.float64), np.zeros(0, dtype=np.float64),
         np.array([moment, 0.0], dtype=np.float64))
     return serialize(msg, 'sensor_msgs/msg/JointState')

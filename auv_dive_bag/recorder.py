@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
-from auv_dive_interfaces.topics import ALL_TOPICS as RUN_TOPICS
+from auv_dive_ros.contract import ALL_TOPICS as RUN_TOPICS
 
 from .errors import BagError
 from .msgdefs import message_class, msgdef

@@ -1,7 +1,7 @@
 """Controller replay: run a bag's recorded state stream through the controller core offline.
 
 The ``odom`` stream (simulator or a vehicle's nav filter) is converted with
-``auv_dive_interfaces.conversions.odometry_to_state_fields`` (the controller node's own
+``auv_dive_ros.conversions.odometry_to_state_fields`` (the controller node's own
 conversion), stepped through ``auv_dive_control.laws.make_controller`` built from the
 controller parameter files embedded in the bag, and each command is compared with the
 recorded ``cmd/pitch_torque`` stamped with the same state time (lockstep stamps the
@@ -184,7 +184,7 @@ def _load(cparams: Any, file: Path) -> dict[str, Any]:
 
 def scenario(bag: Bag) -> Any | None:
     """Return the embedded scenario config (auv_dive_control ScenarioConfig) or None."""
-    from auv_dive_control.scenario import load_scenario
+    from auv_dive_sim.scenario import load_scenario
 
     text = bag.run_config.get('scenario_file')
     if not text:
@@ -226,7 +226,7 @@ def control_period(bag: Bag) -> float | None:
 def states(bag: Bag, topic: str = ODOM) -> Iterable[tuple[int, Any]]:
     """Yield (log time ns, VehicleState) of every readable state message, in order."""
     from auv_dive_control.state import VehicleState
-    from auv_dive_interfaces.conversions import odometry_to_state_fields
+    from auv_dive_ros.conversions import odometry_to_state_fields
 
     name = bag.require([topic])[topic]
     for raw, msg in bag.decoded([name]):
@@ -236,7 +236,7 @@ def states(bag: Bag, topic: str = ODOM) -> Iterable[tuple[int, Any]]:
 
 def recorded_commands(bag: Bag, topic: str = CMD) -> dict[int, float]:
     """Return the recorded pitch torque (N m, FRD) by header stamp (ns)."""
-    from auv_dive_interfaces.conversions import stamp_to_nanoseconds, wrench_to_pitch_torque
+    from auv_dive_ros.conversions import stamp_to_nanoseconds, wrench_to_pitch_torque
 
     name = bag.require([topic])[topic]
     return {stamp_to_nanoseconds(m.header.stamp): wrench_to_pitch_torque(m)
@@ -253,7 +253,7 @@ class _State(NamedTuple):
 def _read_streams(bag: Bag, state_topic: str, command_topic: str
                   ) -> tuple[dict[int, float], list[_State]]:
     """Read states and commands in one pass over the bag (bad states kept, flagged)."""
-    from auv_dive_interfaces import conversions as conv
+    from auv_dive_ros import conversions as conv
 
     names = bag.require([state_topic, command_topic])
     cmds: dict[int, float] = {}
@@ -276,7 +276,7 @@ def _read_streams(bag: Bag, state_topic: str, command_topic: str
 
 def achieved_torques(bag: Bag) -> list[tuple[float, float]]:
     """(t, tau) of ``sim/truth`` (label ``tau``, N m) in recording order ([] if absent)."""
-    from auv_dive_interfaces import conversions as conv
+    from auv_dive_ros import conversions as conv
 
     topic = bag.resolve(TRUTH)
     out: list[tuple[float, float]] = []

@@ -59,7 +59,7 @@ def _nearest(keys: np.ndarray, ns: int, limit: int) -> int | None:
 def _internals(bag: Bag, cmd_order: list[int]
                ) -> tuple[tuple[str, ...], dict[int, np.ndarray], dict[int, dict[str, float]]]:
     """Law internals and node labels by state stamp (ns); see the module doc."""
-    from auv_dive_interfaces import conversions as conv
+    from auv_dive_ros import conversions as conv
 
     rows: dict[int, np.ndarray] = {}
     extra: dict[int, dict[str, float]] = {}
@@ -94,7 +94,7 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
         MissingTopicsError: ``odom`` or ``cmd/pitch_torque`` missing (named).
     """
     from auv_dive_control.runlog import RunLogBuilder
-    from auv_dive_interfaces import conversions as conv
+    from auv_dive_ros import conversions as conv
 
     bag = bag if isinstance(bag, Bag) else open_bag(bag)
     need = bag.require([ODOM, CMD])

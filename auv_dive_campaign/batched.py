@@ -11,7 +11,7 @@ at once: the REMUS 100 model goes through `auv_dive_sim.remus100.derivatives_bat
 vehicles at once). Sensor noise keeps one generator per vehicle (drawn in blocks of
 `NOISE_BLOCK` control steps: the same stream as `SensorNoise.apply`); the run logs are
 preallocated (steps, n) columns, turned into one `RunLog` per vehicle for the metrics at
-the end. The loop mirrors `auv_dive_control.scenario.run_scenario` (state as
+the end. The loop mirrors `auv_dive_sim.scenario.run_scenario` (state as
 `measurement_to_state`: velocity over ground, achieved torque); a test checks both paths
 agree. The tasks of one call must share the scenario timing (duration, rates), reference
 and actuator mode; other tasks, the 3-state model and groups of fewer than `MIN_BATCH`
@@ -55,7 +55,7 @@ _PER_VEHICLE = ('z', 'z_dot', 'theta', 'theta_d', 'q', 'q_d', 'e_z', 'e_theta', 
 def body_velocity_over_ground_batch(eta: np.ndarray, nu: np.ndarray,
                                     z_dot: np.ndarray) -> np.ndarray:
     """
-    Return `auv_dive_interfaces.frames.body_velocity_over_ground` for (6, n) columns.
+    Return `auv_dive_sim.frames.body_velocity_over_ground` for (6, n) columns.
 
     A new (6, n) array: ``nu`` with its linear part (m/s) moved along the body image of
     the NED down axis so that ``(R nu)_z = z_dot``.
@@ -238,7 +238,7 @@ def _loop(tasks: Sequence[Any]) -> list[Any]:
     """Run tasks sharing one timing in lockstep; return one `RunOutcome` per task."""
     from auv_dive_control.batch_laws import make_batch_controller
     from auv_dive_control.runlog import RunLog
-    from auv_dive_control.scenario import make_plant
+    from auv_dive_sim.scenario import make_plant
     from auv_dive_sim.remus100 import derivatives_batch
 
     from .runner import RunOutcome

@@ -3,7 +3,7 @@ The real run function: one drawn REMUS 100 plant, one controller, the headless s
 
 ``run(task)`` applies the draw to the nominal vehicle parameters and to the scenario
 (and through it to the simulator's ``SimConfig``), closes the loop with
-`auv_dive_control.scenario.run_scenario` and returns the campaign metrics:
+`auv_dive_sim.scenario.run_scenario` and returns the campaign metrics:
 
 - ``rms_depth_error_m``, ``max_depth_error_m``: RMS and max |z - z_d| after the
   scenario's transient, m;
@@ -45,7 +45,7 @@ NOISE_FIELDS = ('noise_position_std', 'noise_depth_std', 'noise_attitude_std',
 
 def coefficient_names() -> tuple[str, ...]:
     """Return the hydrodynamic coefficients a campaign may perturb (control core's list)."""
-    from auv_dive_control.scenario import HYDRO_COEFFICIENTS
+    from auv_dive_sim.scenario import HYDRO_COEFFICIENTS
     return tuple(HYDRO_COEFFICIENTS)
 
 
@@ -66,7 +66,7 @@ def scenario_config(path: str | Path | None, overrides: Mapping[str, Any]) -> An
     Overrides use the scenario file's keys (``duration``, ``actuator_mode``,
     ``reference: {mean, amplitude, omega}``, ``sim: {...}`` merged into the file's ...).
     """
-    from auv_dive_control.scenario import ScenarioConfig, load_scenario
+    from auv_dive_sim.scenario import ScenarioConfig, load_scenario
     base = load_scenario(path) if path else ScenarioConfig()
     names = {f.name for f in dataclasses.fields(ScenarioConfig)}
     changes: dict[str, Any] = {}
@@ -90,7 +90,7 @@ def scenario_config(path: str | Path | None, overrides: Mapping[str, Any]) -> An
 
 def check_scenario(path: Path | None, overrides: Mapping[str, Any]) -> None:
     """Build the scenario and its plant once, so a bad key fails before any run."""
-    from auv_dive_control.scenario import make_plant
+    from auv_dive_sim.scenario import make_plant
     make_plant(scenario_config(path, overrides))
 
 
@@ -199,7 +199,7 @@ class _NoTruthPlant:
 
 def run(task: Any, *, skip_truth: bool = True) -> Any:
     """Run one campaign task on the headless scenario; return a `RunOutcome`."""
-    from auv_dive_control.scenario import make_plant, run_scenario
+    from auv_dive_sim.scenario import make_plant, run_scenario
 
     from .runner import RunOutcome
     controller, cfg, vehicle = prepare(task)

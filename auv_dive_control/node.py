@@ -39,10 +39,10 @@ from auv_dive_control.laws import make_controller, update_params
 from auv_dive_control.params import LAWS, NODE_NAME, schema, validate
 from auv_dive_control.reference import Reference, ReferencePrefilter, SinusoidReference
 from auv_dive_control.state import VehicleState
-from auv_dive_interfaces import conversions as cv
-from auv_dive_interfaces import qos, topics
-from auv_dive_interfaces.parameters import NodeParam, ParameterSet, undeclared_overrides
-from auv_dive_interfaces.runtime import StartupError, parse_wait_spec, run_node
+from auv_dive_ros import conversions as cv
+from auv_dive_ros import contract
+from auv_dive_ros.parameters import NodeParam, ParameterSet, undeclared_overrides
+from auv_dive_ros.main_loop import StartupError, parse_wait_spec, run_node
 
 __all__ = ['ControllerNode', 'NODE_PARAMS', 'main']
 
@@ -60,9 +60,9 @@ NODE_PARAMS = (
               "subscription: 'reliable' (every sample; lockstep needs it) or 'best_effort' "
               "(also matches a navigation filter that publishes sensor-data QoS)",
               choices=('reliable', 'best_effort'), read_only=True),
-    NodeParam('torque_frame', topics.FRAME_BASE_LINK, str, 'frame of cmd/pitch_torque '
+    NodeParam('torque_frame', contract.FRAME_BASE_LINK, str, 'frame of cmd/pitch_torque '
               '(base_link: FLU, torque.y = -tau; base_link_frd: torque.y = tau)',
-              choices=(topics.FRAME_BASE_LINK, topics.FRAME_BASE_LINK_FRD)),
+              choices=(contract.FRAME_BASE_LINK, contract.FRAME_BASE_LINK_FRD)),
     NodeParam('reference.mode', 'sinusoid', str, "'sinusoid' = the paper's z_d = mean + "
               "amplitude sin(omega t) (4.2); 'topic' = reference/depth through the prefilter",
               choices=('sinusoid', 'topic')),
@@ -129,21 +129,22 @@ class ControllerNode(Node):
         self.steps = 0
         self.faults = 0
         # Publishers first, so waiting on them happens before anyone hears us.
-        self._cmd_pub = self.create_publisher(WrenchStamped, topics.CMD_PITCH_TORQUE,
-                                              qos.COMMAND)
-        self._int_pub = self.create_publisher(Float64MultiArray, topics.CONTROLLER_INTERNALS,
-                                              qos.INTERNALS)
+        self._cmd_pub = self.create_publisher(WrenchStamped, contract.CMD_PITCH_TORQUE,
+                                              contract.QOS_COMMAND)
+        self._int_pub = self.create_publisher(Float64MultiArray, contract.CONTROLLER_INTERNALS,
+                                              contract.QOS_INTERNALS)
         from diagnostic_msgs.msg import DiagnosticArray
-        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
-                                               qos.DIAGNOSTICS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                               contract.QOS_DIAGNOSTICS)
         self._wait_for(parse_wait_spec(p['wait_for_subscribers']), p['start_timeout'])
-        state_qos = qos.STATE if p['state_reliability'] == 'reliable' else qos.STATE_BEST_EFFORT
-        self.create_subscription(Odometry, topics.ODOM, self._on_state, state_qos)
-        self.create_subscription(Float64, topics.REFERENCE_DEPTH, self._on_reference,
-                                 qos.REFERENCE)
+        state_qos = (contract.QOS_STATE if p['state_reliability'] == 'reliable'
+                     else contract.QOS_STATE_BEST_EFFORT)
+        self.create_subscription(Odometry, contract.ODOM, self._on_state, state_qos)
+        self.create_subscription(Float64, contract.REFERENCE_DEPTH, self._on_reference,
+                                 contract.QOS_REFERENCE)
         if p['use_achieved_torque']:
-            self.create_subscription(Float64MultiArray, topics.SIM_TRUTH, self._on_truth,
-                                     qos.STATE)
+            self.create_subscription(Float64MultiArray, contract.SIM_TRUTH, self._on_truth,
+                                     contract.QOS_STATE)
         if not self.lockstep:
             self.create_timer(self.period, self._on_tick)
         self.create_timer(min(0.1, p['state_timeout'] / 4.0), self._on_watchdog,
@@ -193,8 +194,8 @@ class ControllerNode(Node):
 
     # -- graph ------------------------------------------------------------------------
     def _wait_for(self, need: dict[str, int], timeout: float) -> None:
-        pubs = {topics.CMD_PITCH_TORQUE: self._cmd_pub,
-                topics.CONTROLLER_INTERNALS: self._int_pub, topics.DIAGNOSTICS: self._diag_pub}
+        pubs = {contract.CMD_PITCH_TORQUE: self._cmd_pub,
+                contract.CONTROLLER_INTERNALS: self._int_pub, contract.DIAGNOSTICS: self._diag_pub}
         unknown = [t for t in need if t not in pubs]
         if unknown:
             msg = f'wait_for_subscribers: the controller publishes no {unknown}'

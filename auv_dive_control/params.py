@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 
 from auv_dive_control.errors import ParameterError
-from auv_dive_sim.yaml_file import read_yaml
+from auv_dive_core.yaml_file import read_yaml
 
 __all__ = ['LAWS', 'NODE_NAME', 'ParamSpec', 'ControllerParams', 'schema', 'validate',
            'defaults', 'load_params_file', 'flatten', 'to_ros_yaml']

@@ -39,11 +39,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from auv_dive_interfaces import conversions as cv
-from auv_dive_interfaces import qos, topics
-from auv_dive_interfaces.parameters import NodeParam, ParameterSet, undeclared_overrides
-from auv_dive_interfaces.runtime import StartupError, parse_wait_spec, run_node
-from auv_dive_sim.errors import ConfigError
+from auv_dive_ros import conversions as cv
+from auv_dive_ros import contract
+from auv_dive_ros.parameters import NodeParam, ParameterSet, undeclared_overrides
+from auv_dive_ros.main_loop import StartupError, parse_wait_spec, run_node
+from auv_dive_core.errors import ConfigError
 from auv_dive_sim.plant import ActuatorCommand, Plant, SimConfig
 
 __all__ = ['SimulatorNode', 'NODE_PARAMS', 'sim_param_specs', 'main']
@@ -162,29 +162,30 @@ class SimulatorNode(Node):
         self._level, self._message = WARN, 'waiting for subscribers'
         self._odom_msg, self._odom_ned_msg = Odometry(), Odometry()
         # Publishers (odom first: it is what the controller waits for).
-        self._odom_pub = self.create_publisher(Odometry, topics.ODOM, qos.STATE)
-        self._odom_ned_pub = self.create_publisher(Odometry, topics.ODOM_NED, qos.STATE)
-        self._dive_pub = self.create_publisher(Float64MultiArray, topics.DIVING_STATE,
-                                               qos.STATE)
-        self._fins_pub = self.create_publisher(JointState, topics.FINS, qos.STATE)
-        self._truth_pub = self.create_publisher(Float64MultiArray, topics.SIM_TRUTH,
-                                                qos.STATE)
-        self._clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
-        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
-                                               qos.DIAGNOSTICS)
-        self._pubs = {topics.ODOM: self._odom_pub, topics.ODOM_NED: self._odom_ned_pub,
-                      topics.DIVING_STATE: self._dive_pub, topics.FINS: self._fins_pub,
-                      topics.SIM_TRUTH: self._truth_pub, topics.CLOCK: self._clock_pub,
-                      topics.DIAGNOSTICS: self._diag_pub}
+        self._odom_pub = self.create_publisher(Odometry, contract.ODOM, contract.QOS_STATE)
+        self._odom_ned_pub = self.create_publisher(Odometry, contract.ODOM_NED, contract.QOS_STATE)
+        self._dive_pub = self.create_publisher(Float64MultiArray, contract.DIVING_STATE,
+                                               contract.QOS_STATE)
+        self._fins_pub = self.create_publisher(JointState, contract.FINS, contract.QOS_STATE)
+        self._truth_pub = self.create_publisher(Float64MultiArray, contract.SIM_TRUTH,
+                                                contract.QOS_STATE)
+        self._clock_pub = self.create_publisher(ClockMsg, contract.CLOCK, contract.QOS_CLOCK)
+        self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                               contract.QOS_DIAGNOSTICS)
+        self._pubs = {contract.ODOM: self._odom_pub, contract.ODOM_NED: self._odom_ned_pub,
+                      contract.DIVING_STATE: self._dive_pub, contract.FINS: self._fins_pub,
+                      contract.SIM_TRUTH: self._truth_pub, contract.CLOCK: self._clock_pub,
+                      contract.DIAGNOSTICS: self._diag_pub}
         self._need = parse_wait_spec(p['wait_for_subscribers'])
         unknown = [t for t in self._need if t not in self._pubs]
         if unknown:
             msg = f'wait_for_subscribers: the simulator publishes no {unknown}'
             raise StartupError(msg)
-        self.create_subscription(WrenchStamped, topics.CMD_PITCH_TORQUE, self._on_torque,
-                                 qos.COMMAND)
-        self.create_subscription(JointState, topics.CMD_FINS, self._on_fins, qos.COMMAND)
-        self.create_subscription(Float64, topics.CMD_SPEED, self._on_speed, qos.COMMAND)
+        self.create_subscription(WrenchStamped, contract.CMD_PITCH_TORQUE, self._on_torque,
+                                 contract.QOS_COMMAND)
+        self.create_subscription(JointState, contract.CMD_FINS, self._on_fins,
+                                 contract.QOS_COMMAND)
+        self.create_subscription(Float64, contract.CMD_SPEED, self._on_speed, contract.QOS_COMMAND)
         self._t_start = time.monotonic()
         self._t_first = self._t_start
         self._start_timer = self.create_timer(0.01, self._on_start, clock=self._steady)
@@ -352,11 +353,11 @@ class SimulatorNode(Node):
         self._odom_ned_pub.publish(odom_ned)
         eta, nu = m.eta, m.nu
         self._dive_pub.publish(cv.labelled_array(
-            topics.DIVING_STATE_LABELS,
+            contract.DIVING_STATE_LABELS,
             (t, eta[2], m.z_dot, eta[4], nu[4], eta[3], nu[0], nu[2])))
         tr = self.plant.truth()
         self._truth_pub.publish(cv.labelled_array(
-            topics.SIM_TRUTH_LABELS,
+            contract.SIM_TRUTH_LABELS,
             (t, tr['f_q'], tr['b'], tr['b_inv_f_q'], tr['dfz'], tr['tau'])))
         if self.n_end is not None and self.k >= self.n_end:
             self._set_health(OK, f'finished: {t:.3f} s simulated')

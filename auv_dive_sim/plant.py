@@ -17,10 +17,10 @@ import numpy as np
 from auv_dive_sim.actuators import (fin_pitch_moment, fin_step, propeller_roll_torque,
                                     speed_hold, stern_plane_for_torque)
 from auv_dive_sim.disturbances import SensorNoise, heave_disturbance
-from auv_dive_sim.errors import ConfigError
+from auv_dive_core.errors import ConfigError
 from auv_dive_sim.integrators import rk4_step_list
-from auv_dive_sim.paths import resolve_config
-from auv_dive_sim.yaml_file import read_yaml
+from auv_dive_core.paths import resolve_config
+from auv_dive_core.yaml_file import read_yaml
 from auv_dive_sim.remus100 import (Remus100Params, load_params, pitch_terms, rhs_constants,
                                    rhs_list)
 

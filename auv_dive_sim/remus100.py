@@ -32,9 +32,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from auv_dive_sim.errors import ConfigError
-from auv_dive_sim.paths import config_path
-from auv_dive_sim.yaml_file import read_yaml
+from auv_dive_core.errors import ConfigError
+from auv_dive_core.paths import config_path
+from auv_dive_core.yaml_file import read_yaml
 
 __all__ = [
     'INPUT_NAMES', 'STATE_NAMES', 'Remus100Params', 'Remus100Batch', 'load_params',

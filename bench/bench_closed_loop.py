@@ -24,11 +24,13 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'test'))  # the DDS probe is a test helper
 
-from auv_dive_control import scenario as headless  # noqa: E402
-from auv_dive_interfaces import bringup, qos, topics  # noqa: E402
-from auv_dive_interfaces import conversions as cv  # noqa: E402
-from auv_dive_interfaces.processes import start_node  # noqa: E402
+from auv_dive_sim import scenario as headless  # noqa: E402
+from auv_dive_bringup import dive as bringup  # noqa: E402
+from auv_dive_ros import contract  # noqa: E402
+from auv_dive_ros import conversions as cv  # noqa: E402
+from auv_dive_bringup.processes import start_node  # noqa: E402
 
 CONFIG = REPO / 'config'
 
@@ -44,15 +46,15 @@ def _env(domain: int) -> dict[str, str]:
 
 def _start_three(tmp: Path, env: dict, cfg, lockstep: bool):
     sim = bringup.sim_parameters(cfg, lockstep, True, bringup.RECORD_WAIT)
-    sim_file = bringup.write_params_file(tmp / 'sim.yaml', topics.SIMULATOR_NODE, sim)
+    sim_file = bringup.write_params_file(tmp / 'sim.yaml', contract.SIMULATOR_NODE, sim)
     ctl = bringup.controller_node_parameters(cfg, lockstep,
                                              ['cmd/pitch_torque:2', 'controller/internals'])
-    ctl_file = bringup.write_params_file(tmp / 'ctl.yaml', topics.CONTROLLER_NODE, ctl)
+    ctl_file = bringup.write_params_file(tmp / 'ctl.yaml', contract.CONTROLLER_NODE, ctl)
     rec = start_node('recorder', 'auv_dive_bag.recorder',
                      ['--params-file', str(CONFIG / 'recorder.yaml'), '-p',
-                      f'{topics.RECORDER_NODE}:output:={tmp / "bag"}', '-p',
-                      f'{topics.RECORDER_NODE}:scenario_file:={CONFIG / "scenario_paper.yaml"}',
-                      '-p', f'{topics.RECORDER_NODE}:controller_params_file:='
+                      f'{contract.RECORDER_NODE}:output:={tmp / "bag"}', '-p',
+                      f'{contract.RECORDER_NODE}:scenario_file:={CONFIG / "scenario_paper.yaml"}',
+                      '-p', f'{contract.RECORDER_NODE}:controller_params_file:='
                       f'{CONFIG / "controller_robust.yaml"}'], env, tmp / 'rec.log')
     ctl_p = start_node('controller', 'auv_dive_control.node',
                        ['--params-file', str(CONFIG / 'controller_robust.yaml'),
@@ -86,7 +88,7 @@ def bench_lockstep(duration: float, domain: int) -> None:
         n = int(round(duration * cfg.control_rate_hz))
         print(f'  bag: {len(log.columns["t"])} control instants (expected {n + 1})')
         from auv_dive_control.state import VehicleState
-        from auv_dive_interfaces.frames import body_velocity_over_ground
+        from auv_dive_sim.frames import body_velocity_over_ground
 
         def edge_state(meas: object) -> VehicleState:
             nu = body_velocity_over_ground(meas.eta, meas.nu, meas.z_dot)
@@ -105,23 +107,23 @@ def bench_latency(samples: int, domain: int) -> None:
     from geometry_msgs.msg import WrenchStamped
     from nav_msgs.msg import Odometry
 
-    from auv_dive_interfaces.probe import Probe
+    from ros_probe import Probe
     env = _env(domain)
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        f = bringup.write_params_file(tmp / 'c.yaml', topics.CONTROLLER_NODE,
+        f = bringup.write_params_file(tmp / 'c.yaml', contract.CONTROLLER_NODE,
                                       {'lockstep': True, 'state_timeout': 30.0})
         ctl = start_node('controller', 'auv_dive_control.node',
                          ['--params-file', str(CONFIG / 'controller_robust.yaml'),
                           '--params-file', str(f)], env, tmp / 'ctl.log')
         got = threading.Event()
         with Probe() as probe:
-            probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND,
+            probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND,
                          lambda m: got.set())
-            pub = probe.publisher(topics.ODOM, Odometry, qos.STATE)
+            pub = probe.publisher(contract.ODOM, Odometry, contract.QOS_STATE)
             probe.wait_for(lambda: pub.get_subscription_count() > 0 and probe.
-                           publishers_matched(topics.CMD_PITCH_TORQUE) > 0, 30)
+                           publishers_matched(contract.CMD_PITCH_TORQUE) > 0, 30)
             lat = []
             for k in range(samples + 50):
                 msg = cv.state_to_odometry(0.02 * (k + 1), [0, 0, 10.2, 0, 0.01, 0],

@@ -12,8 +12,8 @@ import numpy as np
 from auv_dive_control.basis import Basis, phi_reference
 from auv_dive_control.laws import make_controller
 from auv_dive_control.reference import SinusoidReference
-from auv_dive_control.scenario import (ScenarioConfig, make_plant, measurement_to_state,
-                                       run_scenario)
+from auv_dive_sim.scenario import (ScenarioConfig, make_plant, measurement_to_state,
+                                   run_scenario)
 
 
 def _states(n: int) -> list:

@@ -85,7 +85,7 @@ def bench_offline(tmp: Path, sim_seconds: float) -> None:
     """Controller replay and report speed on a lockstep bag of the paper scenario."""
     import auv_dive_control.laws  # noqa: F401  (imports are not part of the figure)
     import auv_dive_control.metrics  # noqa: F401
-    import auv_dive_interfaces.conversions  # noqa: F401
+    import auv_dive_ros.conversions  # noqa: F401
     from auv_dive_bag.headless import record_headless
     from auv_dive_bag.replay import replay_controller
     from auv_dive_bag.report import run_log_from_bag

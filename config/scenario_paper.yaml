@@ -1,4 +1,4 @@
-# The paper's diving scenario (section 4), plain YAML for auv_dive_control.scenario.
+# The paper's diving scenario (section 4), plain YAML for auv_dive_sim.scenario.
 # z_d = 10 + 3 sin(0.2 t), u0 = 1.54 m/s, dfz = 0.01 z, rudder zero, 600 s.
 model: remus100            # 'remus100' (6-DOF Plant) or 'diving3' (the paper's 3-state model)
 duration: 600.0            # simulated time, s

@@ -2,7 +2,7 @@
 
     ros2 launch auv_dive dive.launch.py law:=robust lockstep:=true duration:=600.0
 
-Equivalent of ``python -m auv_dive_interfaces.bringup`` (simulator, controller, recorder
+Equivalent of ``python -m auv_dive_bringup.dive`` (simulator, controller, recorder
 as separate processes) for a sourced ROS workspace. It needs the ``launch`` and
 ``launch_ros`` packages, which the pip-only venv of this repository does not have, so it
 cannot be run here; the tests only compile it. The bringup module also stops the nodes

@@ -46,7 +46,7 @@ def test_install_tree_layout(install_tree):
 
 def test_config_path_finds_the_install_tree(install_tree, monkeypatch):
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(install_tree))
-    code = ('from auv_dive_sim.paths import config_path; '
+    code = ('from auv_dive_core.paths import config_path; '
             "print(config_path('remus100.yaml'))")
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')])

@@ -13,11 +13,11 @@ import pytest
 def _bringup(tmp: Path, args: list[str]) -> Path:
     import os
 
-    from auv_dive_interfaces import bringup
-    from test.conftest import next_domain_id
+    from auv_dive_bringup import dive as bringup
+    from ros_domain import DomainLease
 
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv('ROS_DOMAIN_ID', str(next_domain_id()))
+    with pytest.MonkeyPatch.context() as mp, DomainLease() as lease:
+        mp.setenv('ROS_DOMAIN_ID', str(lease.domain))
         mp.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
         code = bringup.main(['--out', str(tmp / 'run'), *args])

@@ -32,7 +32,7 @@ def _headless_log(bag: Path, duration: float):
     from auv_dive_bag.reader import open_bag
     from auv_dive_control.laws import make_controller
     from auv_dive_control.params import load_params_file, validate
-    from auv_dive_control.scenario import load_scenario, run_scenario
+    from auv_dive_sim.scenario import load_scenario, run_scenario
     config = open_bag(bag).run_config
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / 'c.yaml').write_text(config['controller_params'])

@@ -144,7 +144,7 @@ def test_small_batches_run_one_at_a_time(tmp_path: Path, monkeypatch) -> None:
 
 
 def test_body_velocity_over_ground_batch_matches_frames() -> None:
-    from auv_dive_interfaces.frames import body_velocity_over_ground
+    from auv_dive_sim.frames import body_velocity_over_ground
     rng = np.random.default_rng(8)
     eta, nu, z_dot = rng.normal(0, 0.5, (6, 5)), rng.normal(0, 1, (6, 5)), rng.normal(0, 1, 5)
     out = batched.body_velocity_over_ground_batch(eta, nu, z_dot)

@@ -46,7 +46,7 @@ def test_real_scenario_end_to_end(tmp_path: Path) -> None:
     from auv_dive_control.laws import make_controller
     from auv_dive_control.metrics import compute_metrics
     from auv_dive_control.params import load_params_file
-    from auv_dive_control.scenario import ScenarioConfig, run_scenario
+    from auv_dive_sim.scenario import ScenarioConfig, run_scenario
     from auv_dive_sim.plant import SimConfig
     from auv_dive_sim.remus100 import load_params
 

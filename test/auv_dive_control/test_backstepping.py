@@ -9,7 +9,7 @@ import pytest
 from auv_dive_control.basis import phi_reference
 from auv_dive_control.laws import make_controller
 from auv_dive_control.reference import Reference, SinusoidReference
-from auv_dive_control.scenario import ScenarioConfig, run_scenario
+from auv_dive_sim.scenario import ScenarioConfig, run_scenario
 from auv_dive_control.state import VehicleState
 from auv_dive_sim.diving3 import Diving3Params, derivatives
 from auv_dive_sim.remus100 import load_params

@@ -11,7 +11,7 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws import make_controller
 from auv_dive_control.metrics import compute_metrics
 from auv_dive_control.params import load_params_file, validate
-from auv_dive_control.scenario import load_scenario, run_scenario
+from auv_dive_sim.scenario import load_scenario, run_scenario
 from auv_dive_sim.remus100 import load_params
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'

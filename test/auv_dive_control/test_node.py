@@ -14,10 +14,10 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray
 
-from auv_dive_interfaces import conversions as cv
-from auv_dive_interfaces import qos, topics
-from auv_dive_interfaces.probe import Probe
-from auv_dive_interfaces.processes import start_node
+from auv_dive_ros import conversions as cv
+from auv_dive_ros import contract
+from ros_probe import Probe
+from auv_dive_bringup.processes import start_node
 
 pytestmark = pytest.mark.ros
 NODE = 'auv_dive_controller'
@@ -89,7 +89,7 @@ def test_params_file_and_live_updates(config_dir: Path, tmp_path: Path,
 
 
 def _diag_levels(probe: Probe) -> list[tuple[bytes, str]]:
-    return [(m.status[0].level, m.status[0].message) for m in probe.messages(topics.DIAGNOSTICS)
+    return [(m.status[0].level, m.status[0].message) for m in probe.messages(contract.DIAGNOSTICS)
             if m.status and m.status[0].hardware_id == NODE]
 
 
@@ -98,14 +98,14 @@ def test_safe_state_and_recovery_lockstep(config_dir: Path, tmp_path: Path,
     extra = _params_file(tmp_path, '    lockstep: true\n    state_timeout: 0.4\n'
                                    '    wait_for_subscribers: ["cmd/pitch_torque"]\n')
     with Probe() as probe:
-        cmds = probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
-        probe.record(topics.DIAGNOSTICS, DiagnosticArray, qos.DIAGNOSTICS)
-        probe.record(topics.CONTROLLER_INTERNALS, Float64MultiArray, qos.INTERNALS)
-        pub = probe.publisher(topics.ODOM, Odometry, qos.STATE)
+        cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+        probe.record(contract.DIAGNOSTICS, DiagnosticArray, contract.QOS_DIAGNOSTICS)
+        probe.record(contract.CONTROLLER_INTERNALS, Float64MultiArray, contract.QOS_INTERNALS)
+        pub = probe.publisher(contract.ODOM, Odometry, contract.QOS_STATE)
         proc = _start(config_dir, tmp_path, ros_env, extra)
         try:
             assert probe.wait_for(lambda: pub.get_subscription_count() > 0 and probe.
-                                  publishers_matched(topics.CMD_PITCH_TORQUE) > 0, 30), \
+                                  publishers_matched(contract.CMD_PITCH_TORQUE) > 0, 30), \
                 proc.output()
             sent = [0]
 
@@ -131,7 +131,7 @@ def test_safe_state_and_recovery_lockstep(config_dir: Path, tmp_path: Path,
             probe.wait_for(lambda: 'NaN' in _diag_levels(probe)[-1][1], 5)
             level, text = _diag_levels(probe)[-1]
             assert level == b'\x02' and 'NaN' in text
-            n_int = len(probe.messages(topics.CONTROLLER_INTERNALS))
+            n_int = len(probe.messages(contract.CONTROLLER_INTERNALS))
             # Recovery with the next good state.
             t += 2 * dt
             assert send(_state(t)).wrench.torque.y != 0.0
@@ -153,7 +153,7 @@ def test_safe_state_and_recovery_lockstep(config_dir: Path, tmp_path: Path,
             probe.wait_for(lambda: _diag_levels(probe)[-1][0] == b'\x00', 5)
             assert _diag_levels(probe)[-1][0] == b'\x00'
             # Bad states did not step the law (one internals message per good state only).
-            ints = probe.messages(topics.CONTROLLER_INTERNALS)
+            ints = probe.messages(contract.CONTROLLER_INTERNALS)
             assert len(ints) == 5 + 1 + 1 + 1 and n_int == 5
             for m in ints:
                 assert np.all(np.isfinite(m.data))
@@ -165,9 +165,9 @@ def test_safe_state_free_running_commands_zero(config_dir: Path, tmp_path: Path,
                                                ros_env: dict) -> None:
     extra = _params_file(tmp_path, '    state_timeout: 0.3\n    rate_hz: 50.0\n')
     with Probe() as probe:
-        cmds = probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
-        probe.record(topics.DIAGNOSTICS, DiagnosticArray, qos.DIAGNOSTICS)
-        pub = probe.publisher(topics.ODOM, Odometry, qos.STATE)
+        cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+        probe.record(contract.DIAGNOSTICS, DiagnosticArray, contract.QOS_DIAGNOSTICS)
+        pub = probe.publisher(contract.ODOM, Odometry, contract.QOS_STATE)
         proc = _start(config_dir, tmp_path, ros_env, extra)
         try:
             assert probe.wait_for(lambda: pub.get_subscription_count() > 0, 30), proc.output()
@@ -196,14 +196,15 @@ def test_depth_reference_from_topic_through_prefilter(config_dir: Path, tmp_path
                                    '    reference.mode: topic\n'
                                    f'    reference.prefilter_omega: {w}\n')
     with Probe() as probe:
-        cmds = probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
-        ints = probe.record(topics.CONTROLLER_INTERNALS, Float64MultiArray, qos.INTERNALS)
-        pub = probe.publisher(topics.ODOM, Odometry, qos.STATE)
-        ref_pub = probe.publisher(topics.REFERENCE_DEPTH, Float64, qos.REFERENCE)
+        cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+        ints = probe.record(contract.CONTROLLER_INTERNALS, Float64MultiArray,
+                            contract.QOS_INTERNALS)
+        pub = probe.publisher(contract.ODOM, Odometry, contract.QOS_STATE)
+        ref_pub = probe.publisher(contract.REFERENCE_DEPTH, Float64, contract.QOS_REFERENCE)
         proc = _start(config_dir, tmp_path, ros_env, extra)
         try:
             assert probe.wait_for(lambda: pub.get_subscription_count() > 0 and probe.
-                                  publishers_matched(topics.CMD_PITCH_TORQUE) > 0 and
+                                  publishers_matched(contract.CMD_PITCH_TORQUE) > 0 and
                                   ref_pub.get_subscription_count() > 0, 30), proc.output()
             ref_pub.publish(Float64(data=13.0))
             time.sleep(0.3)
@@ -213,7 +214,7 @@ def test_depth_reference_from_topic_through_prefilter(config_dir: Path, tmp_path
             probe.wait_for(lambda: len(ints) >= 100, 5)
         finally:
             assert proc.stop() == 0, proc.output()
-    rows = [cv.labelled_array_to_dict(m) for m in probe.messages(topics.CONTROLLER_INTERNALS)]
+    rows = [cv.labelled_array_to_dict(m) for m in probe.messages(contract.CONTROLLER_INTERNALS)]
     z_d = np.array([r['z_d'] for r in rows])
     # Analytic step response of w^3/(s+w)^3 from rest at 10 m towards 13 m (exact at the
     # samples: the prefilter is a zero-order-hold discretisation of a constant input).
@@ -235,8 +236,8 @@ def test_best_effort_navigation_source(config_dir: Path, tmp_path: Path,
         extra = _params_file(tmp_path, f'    rate_hz: 50.0\n    state_reliability: '
                              f'{reliability}\n', name=f'ctl_{reliability}.yaml')
         with Probe() as probe:
-            cmds = probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
-            pub = probe.publisher(topics.ODOM, Odometry, qos.STATE_BEST_EFFORT)
+            cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+            pub = probe.publisher(contract.ODOM, Odometry, contract.QOS_STATE_BEST_EFFORT)
             proc = _start(config_dir, tmp_path, ros_env, extra)
             try:
                 assert probe.wait_for(lambda: len(cmds) > 0, 30), proc.output()

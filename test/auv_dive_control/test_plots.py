@@ -5,7 +5,7 @@ from pathlib import Path
 
 from auv_dive_control.laws import make_controller
 from auv_dive_control.plots import plot_all
-from auv_dive_control.scenario import ScenarioConfig, run_scenario
+from auv_dive_sim.scenario import ScenarioConfig, run_scenario
 
 
 def test_plot_all_writes_pngs(tmp_path: Path) -> None:

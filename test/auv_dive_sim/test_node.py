@@ -14,10 +14,11 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from auv_dive_interfaces import conversions as cv
-from auv_dive_interfaces import frames, qos, topics
-from auv_dive_interfaces.probe import Probe
-from auv_dive_interfaces.processes import start_node
+from auv_dive_ros import conversions as cv
+from auv_dive_ros import contract
+from auv_dive_sim import frames
+from ros_probe import Probe
+from auv_dive_bringup.processes import start_node
 
 pytestmark = pytest.mark.ros
 NODE = 'auv_dive_simulator'
@@ -68,26 +69,27 @@ def test_lockstep_one_state_per_command_and_frames(config_dir: Path, tmp_path: P
                               ' "fins"]\n')
     with Probe() as probe:
         sent: list[int] = []
-        pub = probe.publisher(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
-        odom = probe.record(topics.ODOM, Odometry, qos.STATE, _reply(probe, pub, sent, 0.5))
-        probe.record(topics.ODOM_NED, Odometry, qos.STATE)
-        probe.record(topics.DIVING_STATE, Float64MultiArray, qos.STATE)
-        probe.record(topics.FINS, JointState, qos.STATE)
+        pub = probe.publisher(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+        odom = probe.record(contract.ODOM, Odometry, contract.QOS_STATE,
+                            _reply(probe, pub, sent, 0.5))
+        probe.record(contract.ODOM_NED, Odometry, contract.QOS_STATE)
+        probe.record(contract.DIVING_STATE, Float64MultiArray, contract.QOS_STATE)
+        probe.record(contract.FINS, JointState, contract.QOS_STATE)
         proc = _start(config_dir, tmp_path, ros_env, extra)
         code = proc.wait(60)
         assert code == 0, proc.output()
         probe.wait_for(lambda: len(odom) >= 201, 5)
-        stamps = [cv.stamp_to_nanoseconds(m.header.stamp) for m in probe.messages(topics.ODOM)]
+        stamps = [cv.stamp_to_nanoseconds(m.header.stamp) for m in probe.messages(contract.ODOM)]
         # Exactly one state per control period, none missed or doubled, 0 .. 4 s.
         assert stamps == [k * 20_000_000 for k in range(201)]
         assert sent[:200] == stamps[:200]
         # First state = the initial state of the params file, in ENU / FLU.
-        first = probe.messages(topics.ODOM)[0].pose.pose
+        first = probe.messages(contract.ODOM)[0].pose.pose
         assert (first.position.x, first.position.y, first.position.z) == (2.0, 1.0, -12.0)
         # odom and odom_ned describe the same state; the depth rate matches diving_state.
-        for m_enu, m_ned, dive in zip(probe.messages(topics.ODOM)[::20],
-                                      probe.messages(topics.ODOM_NED)[::20],
-                                      probe.messages(topics.DIVING_STATE)[::20]):
+        for m_enu, m_ned, dive in zip(probe.messages(contract.ODOM)[::20],
+                                      probe.messages(contract.ODOM_NED)[::20],
+                                      probe.messages(contract.DIVING_STATE)[::20]):
             a, b = cv.odometry_to_state_fields(m_enu), cv.odometry_to_state_fields(m_ned)
             np.testing.assert_allclose(a.eta[:5], b.eta[:5], atol=1e-14)
             np.testing.assert_allclose(a.nu, b.nu, atol=1e-14)
@@ -98,7 +100,7 @@ def test_lockstep_one_state_per_command_and_frames(config_dir: Path, tmp_path: P
             assert m_enu.pose.pose.position.z == -m_ned.pose.pose.position.z
             assert abs(frames.wrap_angle(a.eta[5] - b.eta[5])) < 1e-14
         # The commanded +0.5 N m (nose up, ideal actuator) pitched the vehicle up.
-        assert cv.odometry_to_state_fields(probe.messages(topics.ODOM)[-1]).eta[4] > 0.05
+        assert cv.odometry_to_state_fields(probe.messages(contract.ODOM)[-1]).eta[4] > 0.05
 
 
 def test_lockstep_command_timeout_goes_neutral(config_dir: Path, tmp_path: Path,
@@ -108,11 +110,11 @@ def test_lockstep_command_timeout_goes_neutral(config_dir: Path, tmp_path: Path,
                               '    fin_rate_limit: 10.0\n')
     with Probe() as probe:
         sent: list[int] = []
-        pub = probe.publisher(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
-        odom = probe.record(topics.ODOM, Odometry, qos.STATE,
+        pub = probe.publisher(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+        odom = probe.record(contract.ODOM, Odometry, contract.QOS_STATE,
                             _reply(probe, pub, sent, tau=-2.0, stop_after=50))
-        fins = probe.record(topics.FINS, JointState, qos.STATE)
-        probe.record(topics.DIAGNOSTICS, DiagnosticArray, qos.DIAGNOSTICS)
+        fins = probe.record(contract.FINS, JointState, contract.QOS_STATE)
+        probe.record(contract.DIAGNOSTICS, DiagnosticArray, contract.QOS_DIAGNOSTICS)
         proc = _start(config_dir, tmp_path, ros_env, extra)
         try:
             assert probe.wait_for(lambda: len(sent) >= 50, 30), proc.output()
@@ -123,11 +125,11 @@ def test_lockstep_command_timeout_goes_neutral(config_dir: Path, tmp_path: Path,
             # The simulator kept running (real-time pace) with neutral fins ...
             assert len(odom) > n0 + 20, proc.output()
             stamps = [cv.stamp_to_nanoseconds(m.header.stamp) for m in probe.messages(
-                topics.ODOM)]
+                contract.ODOM)]
             assert stamps == [k * 20_000_000 for k in range(len(stamps))]
             assert cv.joint_state_to_fins(fins[-1][1])[0] == 0.0
             # ... and said so on /diagnostics.
-            diags = [m.status[0] for m in probe.messages(topics.DIAGNOSTICS)
+            diags = [m.status[0] for m in probe.messages(contract.DIAGNOSTICS)
                      if m.status and m.status[0].hardware_id == NODE]
             assert any(s.level == b'\x02' and 'command timeout' in s.message for s in diags)
             # Invalid live update refused, old value kept.
@@ -146,14 +148,14 @@ def test_direct_fin_command_wins(config_dir: Path, tmp_path: Path, ros_env: dict
                               '    fin_rate_limit: 10.0\n'
                               '    wait_for_subscribers: ["odom", "fins"]\n')
     with Probe() as probe:
-        pub = probe.publisher(topics.CMD_FINS, JointState, qos.COMMAND)
+        pub = probe.publisher(contract.CMD_FINS, JointState, contract.QOS_COMMAND)
 
         def on_odom(msg: Odometry) -> None:
             cmd = cv.fins_to_joint_state(0.0, 0.1, -0.05)
             cmd.header.stamp = msg.header.stamp
             pub.publish(cmd)
-        probe.record(topics.ODOM, Odometry, qos.STATE, on_odom)
-        fins = probe.record(topics.FINS, JointState, qos.STATE)
+        probe.record(contract.ODOM, Odometry, contract.QOS_STATE, on_odom)
+        fins = probe.record(contract.FINS, JointState, contract.QOS_STATE)
         proc = _start(config_dir, tmp_path, ros_env, extra)
         assert proc.wait(60) == 0, proc.output()
         probe.wait_for(lambda: len(fins) >= 51, 5)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from auv_dive_sim.errors import ConfigError
-from auv_dive_sim.paths import config_path
+from auv_dive_core.errors import ConfigError
+from auv_dive_core.paths import config_path
 from auv_dive_sim.plant import ActuatorCommand, Plant, SimConfig
 from auv_dive_sim.remus100 import load_params
 

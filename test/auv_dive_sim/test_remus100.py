@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from auv_dive_sim.errors import ConfigError
+from auv_dive_core.errors import ConfigError
 from auv_dive_sim.integrators import rk4_integrate
-from auv_dive_sim.paths import config_path
+from auv_dive_core.paths import config_path
 from auv_dive_sim.remus100 import (INPUT_NAMES, Remus100Batch, derivatives, derivatives_batch,
                                    load_params, pitch_terms, zero_input)
 

@@ -12,15 +12,15 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
-from auv_dive_control import scenario as headless
+from auv_dive_sim import scenario as headless
 from auv_dive_control.laws import make_controller
 from auv_dive_control.params import load_params_file, validate
 from auv_dive_control.state import VehicleState
-from auv_dive_interfaces import bringup
-from auv_dive_interfaces import conversions as cv
-from auv_dive_interfaces import qos, topics
-from auv_dive_interfaces.probe import Probe
-from auv_dive_interfaces.processes import start_node
+from auv_dive_bringup import dive as bringup
+from auv_dive_ros import conversions as cv
+from auv_dive_ros import contract
+from ros_probe import Probe
+from auv_dive_bringup.processes import start_node
 
 pytestmark = pytest.mark.ros
 
@@ -37,10 +37,10 @@ def _start_loop(tmp_path: Path, ros_env: dict, config_dir: Path, cfg, sim_extra=
     sim = bringup.sim_parameters(cfg, lockstep=True, exit_at_end=True,
                                  wait_for=wait or ['odom:2', 'fins'])
     sim.update(sim_extra or {})
-    sim_file = bringup.write_params_file(tmp_path / 'sim.yaml', topics.SIMULATOR_NODE, sim)
+    sim_file = bringup.write_params_file(tmp_path / 'sim.yaml', contract.SIMULATOR_NODE, sim)
     ctl = bringup.controller_node_parameters(cfg, lockstep=True,
                                              wait_for=ctl_wait or ['cmd/pitch_torque:2'])
-    ctl_file = bringup.write_params_file(tmp_path / 'ctl.yaml', topics.CONTROLLER_NODE, ctl)
+    ctl_file = bringup.write_params_file(tmp_path / 'ctl.yaml', contract.CONTROLLER_NODE, ctl)
     controller = start_node('controller', 'auv_dive_control.node',
                             ['--params-file', str(config_dir / 'controller_robust.yaml'),
                              '--params-file', str(ctl_file)], ros_env,
@@ -55,9 +55,9 @@ def test_lockstep_dds_loop_reproduces_headless_runner(tmp_path: Path, ros_env: d
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     cfg = headless.load_scenario(config_dir / 'scenario_paper.yaml').replace(duration=30.0)
     with Probe() as probe:
-        cmds = probe.record(topics.CMD_PITCH_TORQUE, WrenchStamped, qos.COMMAND)
-        odom = probe.record(topics.ODOM, Odometry, qos.STATE)
-        probe.record(topics.FINS, JointState, qos.STATE)
+        cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+        odom = probe.record(contract.ODOM, Odometry, contract.QOS_STATE)
+        probe.record(contract.FINS, JointState, contract.QOS_STATE)
         simulator, controller = _start_loop(tmp_path, ros_env, config_dir, cfg)
         try:
             assert simulator.wait(120) == 0, simulator.output()
@@ -92,9 +92,9 @@ def test_killing_the_controller_leaves_the_simulator_running_neutral(
         tmp_path: Path, ros_env: dict, config_dir: Path) -> None:
     cfg = headless.load_scenario(config_dir / 'scenario_paper.yaml').replace(duration=1e6)
     with Probe() as probe:
-        odom = probe.record(topics.ODOM, Odometry, qos.STATE)
-        fins = probe.record(topics.FINS, JointState, qos.STATE)
-        probe.record(topics.DIAGNOSTICS, DiagnosticArray, qos.DIAGNOSTICS)
+        odom = probe.record(contract.ODOM, Odometry, contract.QOS_STATE)
+        fins = probe.record(contract.FINS, JointState, contract.QOS_STATE)
+        probe.record(contract.DIAGNOSTICS, DiagnosticArray, contract.QOS_DIAGNOSTICS)
         simulator, controller = _start_loop(
             tmp_path, ros_env, config_dir, cfg,
             sim_extra={'command_timeout': 0.3, 'exit_at_end': False,
@@ -112,10 +112,10 @@ def test_killing_the_controller_leaves_the_simulator_running_neutral(
             assert simulator.running()
             assert cv.joint_state_to_fins(fins[-1][1])[0] == 0.0      # neutral fins
             stamps = [cv.stamp_to_nanoseconds(m.header.stamp) for m in probe.messages(
-                topics.ODOM)]
+                contract.ODOM)]
             assert stamps == [k * 20_000_000 for k in range(len(stamps))]
-            diags = [m.status[0] for m in probe.messages(topics.DIAGNOSTICS)
-                     if m.status and m.status[0].hardware_id == topics.SIMULATOR_NODE]
+            diags = [m.status[0] for m in probe.messages(contract.DIAGNOSTICS)
+                     if m.status and m.status[0].hardware_id == contract.SIMULATOR_NODE]
             assert any(s.level == b'\x02' and 'command timeout' in s.message for s in diags)
         finally:
             assert simulator.stop() == 0, simulator.output()

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from auv_dive_sim.errors import ConfigError
-from auv_dive_sim.paths import config_dirs, config_path, resolve_config
+from auv_dive_core.errors import ConfigError
+from auv_dive_core.paths import config_dirs, config_path, resolve_config
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -1,4 +1,4 @@
-"""Errors raised by the simulator core."""
+"""Error types shared by every layer (configuration files and values)."""
 from __future__ import annotations
 
 __all__ = ['ConfigError']

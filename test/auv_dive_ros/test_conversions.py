@@ -8,8 +8,9 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 
-from auv_dive_interfaces import conversions as cv
-from auv_dive_interfaces import frames, topics
+from auv_dive_ros import conversions as cv
+from auv_dive_ros import contract
+from auv_dive_sim import frames
 
 RNG = np.random.default_rng(3)
 
@@ -46,7 +47,7 @@ def test_odometry_round_trip(ned: bool) -> None:
         eta, nu = _state()
         z_dot = float(frames.euler_to_rotation(*eta[3:]) @ nu[:3] @ [0, 0, 1])
         msg = cv.state_to_odometry(4.0, eta, nu, z_dot, ned=ned)
-        assert msg.header.frame_id == (topics.FRAME_ODOM_NED if ned else topics.FRAME_ODOM)
+        assert msg.header.frame_id == (contract.FRAME_ODOM_NED if ned else contract.FRAME_ODOM)
         f = cv.odometry_to_state_fields(msg)
         assert f.t == 4.0
         np.testing.assert_allclose(f.eta[:5], eta[:5], rtol=0, atol=2e-15 * 10)

@@ -1,7 +1,7 @@
 """
 Headless paper scenario with every controller: metrics table and the paper's figures.
 
-``python -m auv_dive_control.scenario_cli --out DIR`` runs ``config/scenario_paper.yaml``
+``python -m auv_dive_sim.scenario_cli --out DIR`` runs ``config/scenario_paper.yaml``
 for ``robust`` (stern planes), ``paper`` (ideal torque actuator, the paper's setting, and
 stern planes), ``pid`` and ``backstepping`` (stern planes), prints the metrics side by
 side and writes PNG figures (and ``metrics.txt``, ``<run>.npz`` logs) to DIR.
@@ -18,7 +18,7 @@ from auv_dive_control.metrics import compute_metrics, format_table
 from auv_dive_control.params import ParameterError, load_params_file, validate
 from auv_dive_control.plots import plot_all
 from auv_dive_control.runlog import RunLog
-from auv_dive_control.scenario import load_scenario, run_scenario
+from auv_dive_sim.scenario import load_scenario, run_scenario
 
 __all__ = ['main', 'RUNS']
 
@@ -33,7 +33,7 @@ RUNS: tuple[tuple[str, str, str], ...] = (
 
 
 def _config(name: str) -> Path:
-    from auv_dive_sim.paths import config_path
+    from auv_dive_core.paths import config_path
     return config_path(name)
 
 

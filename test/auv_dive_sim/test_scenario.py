@@ -10,8 +10,8 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws import make_controller
 from auv_dive_control.metrics import compute_metrics
 from auv_dive_control.params import load_params_file, validate
-from auv_dive_control.scenario import (ScenarioConfig, load_scenario, make_plant,
-                                       measurement_to_state, perturbed_vehicle, run_scenario)
+from auv_dive_sim.scenario import (ScenarioConfig, load_scenario, make_plant,
+                                   measurement_to_state, perturbed_vehicle, run_scenario)
 from auv_dive_sim.plant import ActuatorCommand
 from auv_dive_sim.remus100 import load_params
 

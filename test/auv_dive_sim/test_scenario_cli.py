@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from auv_dive_control.scenario_cli import main
+from auv_dive_sim.scenario_cli import main
 
 
 def test_cli_short_run(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

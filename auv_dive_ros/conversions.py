@@ -29,8 +29,8 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from auv_dive_interfaces import frames
-from auv_dive_interfaces import topics
+from auv_dive_sim import frames
+from auv_dive_ros import contract
 
 __all__ = [
     'ConversionError', 'StateFields', 'seconds_to_stamp', 'stamp_to_seconds',
@@ -107,12 +107,12 @@ def state_to_odometry(t: float, eta: Sequence[float], nu: Sequence[float], z_dot
     msg = Odometry() if out is None else out
     msg.header.stamp = seconds_to_stamp(t)
     if ned:
-        msg.header.frame_id = topics.FRAME_ODOM_NED
-        msg.child_frame_id = topics.FRAME_BASE_LINK_FRD
+        msg.header.frame_id = contract.FRAME_ODOM_NED
+        msg.child_frame_id = contract.FRAME_BASE_LINK_FRD
         quat = frames.euler_to_quaternion(phi, theta, psi)
     else:
-        msg.header.frame_id = topics.FRAME_ODOM
-        msg.child_frame_id = topics.FRAME_BASE_LINK
+        msg.header.frame_id = contract.FRAME_ODOM
+        msg.child_frame_id = contract.FRAME_BASE_LINK
         x, y, z = y, x, -z
         quat = frames.euler_to_quaternion(*frames.euler_ned_frd_to_enu_flu(phi, theta, psi))
         v, w, q, r = -v, -w, -q, -r
@@ -147,25 +147,25 @@ def odometry_to_state_fields(msg: Odometry) -> StateFields:
         raise ConversionError(text)
     frame = msg.header.frame_id
     try:
-        if frame in (topics.FRAME_ODOM, ''):
+        if frame in (contract.FRAME_ODOM, ''):
             x, y, z = y, x, -z
             phi, theta, psi = frames.euler_enu_flu_to_ned_frd(*frames.quaternion_to_euler(quat))
-        elif frame == topics.FRAME_ODOM_NED:
+        elif frame == contract.FRAME_ODOM_NED:
             phi, theta, psi = frames.quaternion_to_euler(quat)
         else:
-            text = (f'odometry header.frame_id must be {topics.FRAME_ODOM!r} or '
-                    f'{topics.FRAME_ODOM_NED!r}, got {frame!r}')
+            text = (f'odometry header.frame_id must be {contract.FRAME_ODOM!r} or '
+                    f'{contract.FRAME_ODOM_NED!r}, got {frame!r}')
             raise ConversionError(text)
     except ConversionError:
         raise
     except ValueError as exc:
         raise ConversionError(str(exc)) from exc
     child = msg.child_frame_id
-    if child in (topics.FRAME_BASE_LINK, ''):
+    if child in (contract.FRAME_BASE_LINK, ''):
         v, w, qr, rr = -v, -w, -qr, -rr
-    elif child != topics.FRAME_BASE_LINK_FRD:
-        text = (f'odometry child_frame_id must be {topics.FRAME_BASE_LINK!r} or '
-                f'{topics.FRAME_BASE_LINK_FRD!r}, got {child!r}')
+    elif child != contract.FRAME_BASE_LINK_FRD:
+        text = (f'odometry child_frame_id must be {contract.FRAME_BASE_LINK!r} or '
+                f'{contract.FRAME_BASE_LINK_FRD!r}, got {child!r}')
         raise ConversionError(text)
     ct = math.cos(theta)
     z_dot = -math.sin(theta) * u + ct * math.sin(phi) * v + ct * math.cos(phi) * w
@@ -208,18 +208,18 @@ def labelled_array_to_dict(msg: Float64MultiArray) -> dict[str, float]:
 # --- pitch torque -----------------------------------------------------------------------
 
 def pitch_torque_to_wrench(tau: float, t: float,
-                           frame_id: str = topics.FRAME_BASE_LINK) -> WrenchStamped:
+                           frame_id: str = contract.FRAME_BASE_LINK) -> WrenchStamped:
     """Pitch torque tau (N m, FRD, + nose up) -> WrenchStamped in FLU or FRD body frame."""
     msg = WrenchStamped()
     msg.header.stamp = seconds_to_stamp(t)
     msg.header.frame_id = frame_id
-    if frame_id == topics.FRAME_BASE_LINK:
+    if frame_id == contract.FRAME_BASE_LINK:
         msg.wrench.torque.y = -float(tau)
-    elif frame_id == topics.FRAME_BASE_LINK_FRD:
+    elif frame_id == contract.FRAME_BASE_LINK_FRD:
         msg.wrench.torque.y = float(tau)
     else:
-        text = (f'pitch torque frame_id must be {topics.FRAME_BASE_LINK!r} or '
-                f'{topics.FRAME_BASE_LINK_FRD!r}, got {frame_id!r}')
+        text = (f'pitch torque frame_id must be {contract.FRAME_BASE_LINK!r} or '
+                f'{contract.FRAME_BASE_LINK_FRD!r}, got {frame_id!r}')
         raise ConversionError(text)
     return msg
 
@@ -235,12 +235,12 @@ def wrench_to_pitch_torque(msg: WrenchStamped) -> float:
     if not math.isfinite(ty):
         text = f'pitch torque must be finite, got torque.y = {ty}'
         raise ConversionError(text)
-    if msg.header.frame_id in (topics.FRAME_BASE_LINK, ''):
+    if msg.header.frame_id in (contract.FRAME_BASE_LINK, ''):
         return -ty
-    if msg.header.frame_id == topics.FRAME_BASE_LINK_FRD:
+    if msg.header.frame_id == contract.FRAME_BASE_LINK_FRD:
         return ty
-    text = (f'pitch torque frame_id must be {topics.FRAME_BASE_LINK!r} or '
-            f'{topics.FRAME_BASE_LINK_FRD!r}, got {msg.header.frame_id!r}')
+    text = (f'pitch torque frame_id must be {contract.FRAME_BASE_LINK!r} or '
+            f'{contract.FRAME_BASE_LINK_FRD!r}, got {msg.header.frame_id!r}')
     raise ConversionError(text)
 
 
@@ -251,8 +251,8 @@ def fins_to_joint_state(t: float, stern_plane: float | None,
     """Fin angles (rad) -> JointState with the joints given (None = not commanded)."""
     msg = JointState()
     msg.header.stamp = seconds_to_stamp(t)
-    msg.header.frame_id = topics.FRAME_BASE_LINK_FRD
-    for name, val in ((topics.JOINT_STERN_PLANE, stern_plane), (topics.JOINT_RUDDER, rudder)):
+    msg.header.frame_id = contract.FRAME_BASE_LINK_FRD
+    for name, val in ((contract.JOINT_STERN_PLANE, stern_plane), (contract.JOINT_RUDDER, rudder)):
         if val is not None:
             msg.name.append(name)
             msg.position.append(float(val))
@@ -274,7 +274,7 @@ def joint_state_to_fins(msg: JointState) -> tuple[float | None, float | None]:
             text = f'fin {name!r} angle must be finite, got {val}'
             raise ConversionError(text)
         found[name] = float(val)
-    return found.get(topics.JOINT_STERN_PLANE), found.get(topics.JOINT_RUDDER)
+    return found.get(contract.JOINT_STERN_PLANE), found.get(contract.JOINT_RUDDER)
 
 
 # --- diagnostics ------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """
 The one command: the paper's dive closed loop over DDS, recorded, with a summary.
 
-``python -m auv_dive_interfaces.bringup --out DIR [--law robust] [--duration 600]
+``python -m auv_dive_bringup.dive --out DIR [--law robust] [--duration 600]
 [--realtime]`` starts the simulator, the controller and the recorder as separate
 processes (``python -m ...`` with this environment), runs the scenario
 (``config/scenario_paper.yaml`` unless ``--scenario``) to its end, stops the controller
@@ -25,8 +25,8 @@ import time
 from pathlib import Path
 from typing import Any, Mapping
 
-from auv_dive_interfaces import topics
-from auv_dive_interfaces.processes import NodeProcess, start_node
+from auv_dive_ros import contract
+from auv_dive_bringup.processes import NodeProcess, start_node
 
 __all__ = ['sim_parameters', 'controller_node_parameters', 'write_params_file', 'main',
            'RECORD_WAIT']
@@ -86,7 +86,7 @@ def write_params_file(path: str | os.PathLike[str], node: str,
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(prog='python -m auv_dive_interfaces.bringup',
+    ap = argparse.ArgumentParser(prog='python -m auv_dive_bringup.dive',
                                  description=__doc__.split('\n\n')[0])
     ap.add_argument('--out', required=True, help='output directory (created)')
     ap.add_argument('--law', default='robust', choices=('robust', 'paper', 'pid',
@@ -106,9 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run the closed loop, stop it cleanly, print the summary; return the exit code."""
     args = _parse(argv)
     from auv_dive_control.errors import ParameterError
-    from auv_dive_control.scenario import load_scenario
-    from auv_dive_sim.errors import ConfigError
-    from auv_dive_sim.paths import resolve_config
+    from auv_dive_sim.scenario import load_scenario
+    from auv_dive_core.errors import ConfigError
+    from auv_dive_core.paths import resolve_config
 
     out = Path(args.out)
     try:
@@ -126,25 +126,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     lockstep = not args.realtime
     pdir, logs = out / 'params', out / 'logs'
-    sim_file = write_params_file(pdir / 'simulator.yaml', topics.SIMULATOR_NODE,
+    sim_file = write_params_file(pdir / 'simulator.yaml', contract.SIMULATOR_NODE,
                                  sim_parameters(cfg, lockstep, True, RECORD_WAIT))
     ctl_node_file = write_params_file(
-        pdir / 'controller_node.yaml', topics.CONTROLLER_NODE,
+        pdir / 'controller_node.yaml', contract.CONTROLLER_NODE,
         controller_node_parameters(cfg, lockstep,
                                    ['cmd/pitch_torque:2', 'controller/internals']))
     # The bag embeds every parameter file a node got, so replay and report need nothing
     # else: the law's file (controller_params) and the node-level one (rate, reference).
     rec_file = write_params_file(
-        pdir / 'recorder.yaml', topics.RECORDER_NODE,
+        pdir / 'recorder.yaml', contract.RECORDER_NODE,
         {'extra_files': [f'controller_node_params={ctl_node_file}',
                          f'simulator_params={sim_file}']})
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rec_args = ['--params-file', str(resolve_config('recorder.yaml')),
                 '--params-file', str(rec_file),
-                '-p', f'{topics.RECORDER_NODE}:output:={bag_dir}',
-                '-p', f'{topics.RECORDER_NODE}:controller_params_file:={ctl_file}',
-                '-p', f'{topics.RECORDER_NODE}:scenario_file:={scenario_file}']
+                '-p', f'{contract.RECORDER_NODE}:output:={bag_dir}',
+                '-p', f'{contract.RECORDER_NODE}:controller_params_file:={ctl_file}',
+                '-p', f'{contract.RECORDER_NODE}:scenario_file:={scenario_file}']
     t0 = time.monotonic()
     procs: dict[str, NodeProcess] = {}
     print(f'bringup: {args.law}, {cfg.duration:g} s simulated, '

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from auv_dive_interfaces import frames
+from auv_dive_sim import frames
 
 RNG = np.random.default_rng(7)
 

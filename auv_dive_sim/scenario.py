@@ -22,7 +22,7 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.reference import Reference, SinusoidReference
 from auv_dive_control.runlog import RunLog, RunLogBuilder
 from auv_dive_control.state import VehicleState
-from auv_dive_interfaces.frames import body_velocity_over_ground
+from auv_dive_sim.frames import body_velocity_over_ground
 
 __all__ = ['ScenarioConfig', 'load_scenario', 'run_scenario', 'Diving3Plant',
            'make_plant', 'perturbed_vehicle', 'measurement_to_state',

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from auv_dive_sim.errors import ConfigError
-from auv_dive_sim.yaml_file import read_yaml
+from auv_dive_core.errors import ConfigError
+from auv_dive_core.yaml_file import read_yaml
 
 
 def test_reads_a_mapping(tmp_path: Path) -> None:

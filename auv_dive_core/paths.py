@@ -5,7 +5,7 @@ import os
 import sys
 from pathlib import Path
 
-from auv_dive_sim.errors import ConfigError
+from auv_dive_core.errors import ConfigError
 
 __all__ = ['config_dirs', 'config_path', 'resolve_config']
 
