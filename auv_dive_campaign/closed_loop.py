@@ -3,7 +3,8 @@ The real run function: one drawn REMUS 100 plant, one controller, the headless s
 
 ``run(task)`` applies the draw to the nominal vehicle parameters and to the scenario
 (and through it to the simulator's ``SimConfig``), closes the loop with
-`auv_dive_sim.scenario.run_scenario` and returns the campaign metrics:
+`auv_dive_sim.scenario.run_scenario` (the one closed loop of `auv_dive_sim.closed_loop`)
+and returns the campaign metrics:
 
 - ``rms_depth_error_m``, ``max_depth_error_m``: RMS and max |z - z_d| after the
   scenario's transient, m;
@@ -17,7 +18,8 @@ early, or |e_z| above the divergence bound after the transient); the campaign's
 ``divergence.max_depth_error`` sets that bound (default: the scenario's own).
 
 How each drawn quantity enters (names of `spec.QUANTITIES`):
-``coef.<name>`` scales that Remus100Params coefficient; ``weight_minus_buoyancy`` sets
+``coef.<name>`` scales that coefficient of the REMUS 100 model
+(`auv_dive_sim.remus100.REMUS100.perturb`); ``weight_minus_buoyancy`` sets
 ``B = W - value``; ``dfz_coefficient`` the scenario's ``dfz_gain``; ``fin_limit_deg`` its
 ``fin_limit_deg``; ``speed`` its ``u0`` and the initial surge; ``initial_depth`` and
 ``initial_pitch_deg`` the initial ``z`` and ``theta``; ``current_speed`` and
@@ -36,7 +38,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from auv_dive_control.laws import make_controller
+from auv_dive_control.metrics import compute_metrics
+from auv_dive_control.params import load_params_file, validate
+from auv_dive_sim.plant import SimConfig
+from auv_dive_sim.remus100 import REMUS100
+from auv_dive_sim.scenario import ScenarioConfig, load_scenario, make_plant, run_scenario
+
 from .errors import CampaignConfigError
+from .runner import RunOutcome
 
 NOISE_FIELDS = ('noise_position_std', 'noise_depth_std', 'noise_attitude_std',
                 'noise_velocity_std', 'noise_rate_std', 'noise_depth_rate_std',
@@ -44,13 +54,11 @@ NOISE_FIELDS = ('noise_position_std', 'noise_depth_std', 'noise_attitude_std',
 
 
 def coefficient_names() -> tuple[str, ...]:
-    """Return the hydrodynamic coefficients a campaign may perturb (control core's list)."""
-    from auv_dive_sim.scenario import HYDRO_COEFFICIENTS
-    return tuple(HYDRO_COEFFICIENTS)
+    """Return the coefficients a campaign may perturb (the REMUS 100 model's list)."""
+    return tuple(REMUS100.coefficient_names)
 
 
 def _controller_params(path: str) -> Any:
-    from auv_dive_control.params import load_params_file, validate
     return validate(load_params_file(path), strict_types=True)
 
 
@@ -66,7 +74,6 @@ def scenario_config(path: str | Path | None, overrides: Mapping[str, Any]) -> An
     Overrides use the scenario file's keys (``duration``, ``actuator_mode``,
     ``reference: {mean, amplitude, omega}``, ``sim: {...}`` merged into the file's ...).
     """
-    from auv_dive_sim.scenario import ScenarioConfig, load_scenario
     base = load_scenario(path) if path else ScenarioConfig()
     names = {f.name for f in dataclasses.fields(ScenarioConfig)}
     changes: dict[str, Any] = {}
@@ -90,14 +97,12 @@ def scenario_config(path: str | Path | None, overrides: Mapping[str, Any]) -> An
 
 def check_scenario(path: Path | None, overrides: Mapping[str, Any]) -> None:
     """Build the scenario and its plant once, so a bad key fails before any run."""
-    from auv_dive_sim.scenario import make_plant
     make_plant(scenario_config(path, overrides))
 
 
 @functools.lru_cache(maxsize=8)
 def _nominal(path: str | None, overrides_json: str) -> tuple[Any, Any, dict[str, float]]:
     """Nominal scenario, vehicle and noise standard deviations (cached per worker)."""
-    from auv_dive_sim.plant import SimConfig
     cfg = scenario_config(path, json.loads(overrides_json))
     sim = SimConfig.from_dict({**{'dt': cfg.physics_dt}, **dict(cfg.sim)})
     return cfg, sim.load_vehicle(), {k: getattr(sim, k) for k in NOISE_FIELDS}
@@ -107,11 +112,11 @@ def apply_draw(cfg: Any, vehicle: Any, noise_std: Mapping[str, float],
                draw: Mapping[str, float], seed: int,
                max_depth_error: float | None = None) -> tuple[Any, Any]:
     """Return the (scenario, vehicle) of one draw (see the module doc for the mapping)."""
-    coefs = {k[5:]: getattr(vehicle, k[5:]) * v for k, v in draw.items()
-             if k.startswith('coef.')}
+    scales = {k[5:]: v for k, v in draw.items() if k.startswith('coef.')}
+    if scales:
+        vehicle = REMUS100.perturb(vehicle, scales)
     if 'weight_minus_buoyancy' in draw:
-        coefs['B'] = vehicle.W - draw['weight_minus_buoyancy']
-    vehicle = dataclasses.replace(vehicle, **coefs) if coefs else vehicle
+        vehicle = dataclasses.replace(vehicle, B=vehicle.W - draw['weight_minus_buoyancy'])
     sim = dict(cfg.sim)
     sim['noise_seed'] = int(seed)
     eta, nu = list(cfg.initial_eta), list(cfg.initial_nu)
@@ -144,7 +149,6 @@ def apply_draw(cfg: Any, vehicle: Any, noise_std: Mapping[str, float],
 
 def prepare(task: Any) -> tuple[Any, Any, Any]:
     """Return (controller, scenario, vehicle) of a task, ready for ``run_scenario``."""
-    from auv_dive_control.laws import make_controller
     cfg, vehicle, noise = _nominal(task.scenario_file,
                                    json.dumps(task.scenario_overrides, sort_keys=True))
     cfg, vehicle = apply_draw(cfg, vehicle, noise, task.draw, task.seed, task.max_depth_error)
@@ -153,7 +157,6 @@ def prepare(task: Any) -> tuple[Any, Any, Any]:
 
 def metrics_of(log: Any, cfg: Any) -> tuple[str, dict[str, float], str]:
     """Campaign status, metrics and message from a run log."""
-    from auv_dive_control.metrics import compute_metrics
     m = compute_metrics(log)
     tc = cfg.control_period
     if cfg.actuator_mode == 'fins':
@@ -175,37 +178,13 @@ def metrics_of(log: Any, cfg: Any) -> tuple[str, dict[str, float], str]:
     return 'diverged', out, msg
 
 
-class _NoTruthPlant:
+def run(task: Any, *, skip_truth: bool = True) -> RunOutcome:
     """
-    A plant whose ``truth()`` is skipped: campaigns do not log b^-1 f_q (NaN).
+    Run one campaign task on the headless scenario; return a `RunOutcome`.
 
-    ``Plant.truth()`` costs two model evaluations per control step (about 18 % of the
-    plant's time) for a log column no campaign metric reads; everything else is the
-    wrapped plant's.
+    ``skip_truth``: do not log the plant truth b^-1 f_q (NaN; no campaign metric reads
+    it, and it costs a model evaluation per control step).
     """
-
-    _TRUTH = {'b_inv_f_q': float('nan')}
-
-    def __init__(self, plant: Any) -> None:
-        self._plant = plant
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._plant, name)
-
-    def truth(self) -> dict[str, float]:
-        """Return NaN placeholders."""
-        return self._TRUTH
-
-
-def run(task: Any, *, skip_truth: bool = True) -> Any:
-    """Run one campaign task on the headless scenario; return a `RunOutcome`."""
-    from auv_dive_sim.scenario import make_plant, run_scenario
-
-    from .runner import RunOutcome
     controller, cfg, vehicle = prepare(task)
-    plant = make_plant(cfg, vehicle)
-    if skip_truth and cfg.model == 'remus100':
-        plant = _NoTruthPlant(plant)
-    log = run_scenario(controller, cfg, plant=plant)
-    status, metrics, message = metrics_of(log, cfg)
-    return RunOutcome(status, metrics, message)
+    log = run_scenario(controller, cfg, plant=make_plant(cfg, vehicle), truth=not skip_truth)
+    return RunOutcome(*metrics_of(log, cfg))

@@ -19,6 +19,7 @@ so nodes, bag replay and tests share it.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -181,17 +182,27 @@ def quaternion_enu_flu_to_ned_frd(q: np.ndarray) -> np.ndarray:
     return _swap_marine_ros(q)
 
 
-def body_velocity_over_ground(eta: np.ndarray, nu: np.ndarray, z_dot: float) -> np.ndarray:
+def body_velocity_over_ground(eta: np.ndarray, nu: np.ndarray, z_dot: Any) -> np.ndarray:
     """
-    Return nu (6,) with the linear part replaced by the FRD velocity over ground.
+    Return nu with the linear part replaced by the FRD velocity over ground (a new array).
 
     The core's ``nu`` excludes the exogenous depth rate (``z' = (R nu)_z + dfz``); the
     Odometry twist carries it: ``v_ground = v + R^T [0, 0, z_dot - (R v)_z]``, so that
     ``(R v_ground)_z = z_dot``. This is the state a controller sees through ``odom``.
+    One vehicle: ``eta``, ``nu`` (6,), ``z_dot`` a float; a batch: (6, n), (6, n), (n,)
+    (the same arithmetic, ``math`` against ``numpy`` elementary functions).
     """
-    phi, theta = float(eta[3]), float(eta[4])
-    ct = math.cos(theta)
-    row = np.array([-math.sin(theta), ct * math.sin(phi), ct * math.cos(phi)])
+    if np.ndim(z_dot) == 0:
+        phi, theta, zd = float(eta[3]), float(eta[4]), float(z_dot)
+        ct = math.cos(theta)
+        r0, r1, r2 = -math.sin(theta), ct * math.sin(phi), ct * math.cos(phi)
+    else:
+        phi, theta, zd = eta[3], eta[4], z_dot
+        ct = np.cos(theta)
+        r0, r1, r2 = -np.sin(theta), ct * np.sin(phi), ct * np.cos(phi)
     out = np.array(nu, dtype=float)
-    out[:3] += row * (float(z_dot) - float(row @ out[:3]))
+    corr = zd - (r0 * out[0] + r1 * out[1] + r2 * out[2])
+    out[0] += r0 * corr
+    out[1] += r1 * corr
+    out[2] += r2 * corr
     return out

@@ -10,10 +10,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ['rk4_step', 'rk4_integrate', 'rk4_step_list']
+__all__ = ['rk4_step', 'rk4_integrate', 'rk4_step_list', 'rk4_step_rows', 'stack_rows']
 
 Dynamics = Callable[[float, np.ndarray, Any, Any], np.ndarray]
-ListDynamics = Callable[[Sequence[float], Sequence[float], Any], list]
+#: ``rhs(x, u, p) -> x'`` entries, x a float list or a (k, n) array (rows)
+ListDynamics = Callable[[Any, Any, Any], list[Any]]
 
 
 def rk4_step(f: Dynamics, t: float, x: np.ndarray, u: Any, p: Any, dt: float) -> np.ndarray:
@@ -54,7 +55,7 @@ def rk4_integrate(f: Dynamics, t0: float, x0: np.ndarray, u: Any, p: Any, dt: fl
     return np.stack(out) if out is not None else x
 
 
-def rk4_step_list(rhs: ListDynamics, x: Sequence[float], u: Sequence[float], p: Any,
+def rk4_step_list(rhs: ListDynamics, x: Sequence[float], u: Sequence[Any], p: Any,
                   dt: float) -> list[float]:
     """
     One RK4 step on Python float lists for a time-invariant ``rhs(x, u, p) -> list``.
@@ -69,3 +70,25 @@ def rk4_step_list(rhs: ListDynamics, x: Sequence[float], u: Sequence[float], p: 
     h6 = dt / 6.0
     return [a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
             for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+
+
+def stack_rows(rows: Sequence[Any]) -> np.ndarray:
+    """Stack k per-vehicle entries ((n,) arrays or floats) into a new (k, n) array."""
+    return np.stack(np.broadcast_arrays(*rows))
+
+
+def rk4_step_rows(rhs: ListDynamics, x: np.ndarray, u: Sequence[Any], p: Any,
+                  dt: float) -> np.ndarray:
+    """
+    One RK4 step of a batch: ``x`` (k, n), ``rhs(x, u, p)`` -> k entries of shape (n,).
+
+    The batch counterpart of :func:`rk4_step_list` (same stages, same combination);
+    returns a new (k, n) array.
+    """
+    h2 = 0.5 * dt
+    k1 = stack_rows(rhs(x, u, p))
+    k2 = stack_rows(rhs(x + h2 * k1, u, p))
+    k3 = stack_rows(rhs(x + h2 * k2, u, p))
+    k4 = stack_rows(rhs(x + dt * k3, u, p))
+    out: np.ndarray = x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    return out

@@ -18,34 +18,49 @@ for a general centre of gravity (xg, yg, zg) and in the velocity relative to the
 ``nu' = nu_r' - [omega x R^T v_c; 0]``.
 
 One implementation, :func:`_rhs`, serves both the single-vehicle hot path (Python floats
-and :mod:`math`, about 10 us a call) and the batch variant (numpy arrays of shape (n,) per
+and :mod:`math`, about 4 us a call) and the batch variant (numpy arrays of shape (n,) per
 entry, plain broadcasting): it uses only arithmetic, ``abs`` and the passed-in sin/cos.
+:data:`REMUS100` is the model behind the plant's vehicle-model seam
+(:class:`auv_dive_sim.vehicle_model.VehicleModel`).
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from auv_dive_core.backend import SCALAR, Backend
 from auv_dive_core.errors import ConfigError
 from auv_dive_core.paths import config_path
 from auv_dive_core.yaml_file import read_yaml
+from auv_dive_sim.vehicle_model import ActuatorCoefficients, PitchTerms, Rhs, SensorOutputs
 
 __all__ = [
-    'INPUT_NAMES', 'STATE_NAMES', 'Remus100Params', 'Remus100Batch', 'load_params',
-    'params_from_dict', 'derivatives', 'derivatives_batch', 'rhs_list', 'rhs_constants',
-    'pitch_terms', 'rotation_ned_from_body', 'mass_matrix', 'zero_input',
+    'INPUT_NAMES', 'STATE_NAMES', 'HYDRO_COEFFICIENTS', 'REMUS100', 'Remus100Model',
+    'Remus100Params', 'Remus100Batch', 'load_params', 'params_from_dict', 'derivatives',
+    'derivatives_batch', 'rhs_list', 'rhs_constants', 'pitch_terms', 'rotation_ned_from_body',
+    'mass_matrix', 'zero_input',
 ]
 
 STATE_NAMES = ('x', 'y', 'z', 'phi', 'theta', 'psi', 'u', 'v', 'w', 'p', 'q', 'r')
 INPUT_NAMES = ('stern_plane', 'rudder', 'thrust', 'prop_torque', 'pitch_torque',
                'current_n', 'current_e', 'current_d', 'heave_gain')
 N_INPUT = len(INPUT_NAMES)
+
+HYDRO_COEFFICIENTS: tuple[str, ...] = (
+    'Xu_dot', 'Yv_dot', 'Yr_dot', 'Zw_dot', 'Zq_dot', 'Kp_dot', 'Mw_dot', 'Mq_dot',
+    'Nv_dot', 'Nr_dot', 'Xuu', 'Xwq', 'Xqq', 'Xvr', 'Xrr', 'Yvv', 'Yrr', 'Yuv', 'Ywp',
+    'Yur', 'Ypq', 'Zww', 'Zqq', 'Zuw', 'Zuq', 'Zvp', 'Zrp', 'Kpp', 'Mww', 'Mqq', 'Muw',
+    'Muq', 'Mvp', 'Mrp', 'Nvv', 'Nrr', 'Nuv', 'Nur', 'Nwp', 'Npq')
+"""The perturbable coefficients (added mass and damping/lift; the fin terms ``*uu_d*``
+belong to the actuator, whose torque -> angle map the simulator inverts exactly, and the
+propeller terms are left nominal)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,7 +192,7 @@ def _constants(p: Any) -> tuple[Any, ...]:
     """Build the constants tuple of :func:`_rhs` from params (floats or per-vehicle arrays)."""
     m = p.W / p.g
     mxg, myg, mzg = m * p.xg, m * p.yg, m * p.zg
-    coeffs = (
+    coeffs: tuple[Any, ...] = (
         p.W - p.B, p.xg * p.W, p.yg * p.W, p.zg * p.W, mxg, myg, mzg,
         # X
         p.Xuu, p.Xwq - m, p.Xqq + mxg, p.Xvr + m, p.Xrr + mxg,
@@ -193,7 +208,7 @@ def _constants(p: Any) -> tuple[Any, ...]:
         p.Nvv, p.Nrr, p.Nuv, p.Nur, p.Nwp, p.Npq - (p.Iyy - p.Ixx), p.Nuu_dr,
     )
     minv = p.mass_matrix_inv  # (6, 6), or (6, 6, n) for a batch
-    entries = tuple(minv[i, j] for i in range(6) for j in range(6))  # row-major
+    entries: tuple[Any, ...] = tuple(minv[i, j] for i in range(6) for j in range(6))
     if minv.ndim == 2:
         coeffs = tuple(float(c) for c in coeffs)
         entries = tuple(float(v) for v in entries)
@@ -236,23 +251,25 @@ def _rhs(x: Sequence[Any], u: Sequence[Any], c: tuple[Any, ...],
     wa = wg - cw
 
     uu = ua * ua
+    # each |.| once (abs is exact: the same values as inline)
+    a_ua, a_va, a_wa, a_p, a_q, a_r = abs(ua), abs(va), abs(wa), abs(p), abs(q), abs(r)
     pp, qq, rr = p * p, q * q, r * r
     pq, qr, rp = p * q, q * r, r * p
     uq, ur = ua * q, ua * r
     vp, vr_, wp, wq = va * p, va * r, wa * p, wa * q
     # forces and moments F (Prestero ch. 4, rigid-body Coriolis folded into coefficients)
-    fx = (Xuu * ua * abs(ua) + Xwq * wq + Xqq * qq + Xvr * vr_ + Xrr * rr
+    fx = (Xuu * ua * a_ua + Xwq * wq + Xqq * qq + Xvr * vr_ + Xrr * rr
           - myg * pq - mzg * rp - dwb * sth + thrust)
-    fy = (Yvv * va * abs(va) + Yrr * r * abs(r) + Yuv * ua * va + Ywp * wp + Yur * ur
+    fy = (Yvv * va * a_va + Yrr * r * a_r + Yuv * ua * va + Ywp * wp + Yur * ur
           + Ypq * pq + myg * (rr + pp) - mzg * qr + Yuu_dr * uu * dr + dwb * cth * sph)
-    fz = (Zww * wa * abs(wa) + Zqq * q * abs(q) + Zuw * ua * wa + Zuq * uq + Zvp * vp
+    fz = (Zww * wa * a_wa + Zqq * q * a_q + Zuw * ua * wa + Zuq * uq + Zvp * vp
           + Zrp * rp - myg * qr + mzg * (pp + qq) + Zuu_ds * uu * ds + dwb * cth * cph)
-    fk = (Kpp * p * abs(p) - Izz_Iyy * qr - myg * (vp - uq) + mzg * (ur - wp)
+    fk = (Kpp * p * a_p - Izz_Iyy * qr - myg * (vp - uq) + mzg * (ur - wp)
           + ygw * cth * cph - zgw * cth * sph + k_prop)
-    fm = (Mww * wa * abs(wa) + Mqq * q * abs(q) + Muw * ua * wa + Muq * uq + Mvp * vp
+    fm = (Mww * wa * a_wa + Mqq * q * a_q + Muw * ua * wa + Muq * uq + Mvp * vp
           + Mrp * rp - mzg * (wq - vr_) + mxg * (vp - uq) + Muu_ds * uu * ds
           - zgw * sth - xgw * cth * cph + tau)
-    fn = (Nvv * va * abs(va) + Nrr * r * abs(r) + Nuv * ua * va + Nur * ur + Nwp * wp
+    fn = (Nvv * va * a_va + Nrr * r * a_r + Nuv * ua * va + Nur * ur + Nwp * wp
           + Npq * pq - mxg * (ur - wp) + myg * (wq - vr_) + Nuu_dr * uu * dr
           + xgw * cth * sph + ygw * sth)
     (i00, i01, i02, i03, i04, i05, i10, i11, i12, i13, i14, i15,
@@ -395,6 +412,7 @@ def pitch_terms(t: float, x: np.ndarray, u: np.ndarray | Sequence[float],
     stern-plane moment ``Muu_ds u_r^2 ds``. ``b`` is the exact ``M^-1`` entry (not only
     ``1/(Iyy - Mq_dot)``: the zg and Zq_dot couplings enter), and ``f_q = q' - b tau``
     holds everything else (including the stern plane's heave force through M^-1).
+    Array front end of :meth:`Remus100Model.pitch_terms`.
 
     Returns
     -------
@@ -402,14 +420,9 @@ def pitch_terms(t: float, x: np.ndarray, u: np.ndarray | Sequence[float],
         ``(f_q, b, tau)`` in rad/s^2, 1/(kg m^2), N m.
 
     """
-    x = np.asarray(x, dtype=float)
-    u = np.asarray(u, dtype=float)
-    q_dot = derivatives(t, x, u, p)[10]
-    rot = rotation_ned_from_body(x[3], x[4], x[5])
-    u_rel = x[6] - float(rot[:, 0] @ u[5:8])
-    tau = float(u[4] + p.Muu_ds * u_rel * u_rel * u[0])
-    b = p.pitch_gain
-    return float(q_dot - b * tau), b, tau
+    terms = REMUS100.pitch_terms(np.asarray(x, dtype=float).tolist(),
+                                 np.asarray(u, dtype=float).tolist(), p)
+    return float(terms.f_q), float(terms.b), float(terms.tau)
 
 
 def load_params(path: str | Path | None = None) -> Remus100Params:
@@ -457,3 +470,96 @@ def params_from_dict(data: Any, source: str = '<dict>') -> Remus100Params:
     if flag:
         params = dataclasses.replace(params, B=params.W)
     return params
+
+
+_rhs_numpy: Rhs = functools.partial(_rhs, sin=np.sin, cos=np.cos)
+
+
+class Remus100Model:
+    """
+    The REMUS 100 behind the seam (:class:`~auv_dive_sim.vehicle_model.VehicleModel`).
+
+    Parameters: :class:`Remus100Params` for one vehicle, :class:`Remus100Batch` for a
+    batch (both carry the :func:`_rhs` constants and per-field values).
+    """
+
+    name = 'remus100'
+    state_names = STATE_NAMES
+    input_names = INPUT_NAMES
+    coefficient_names = HYDRO_COEFFICIENTS
+    nu_lacks_exogenous_heave = True
+
+    def derivative(self, t: float, x: Sequence[Any], u: Sequence[Any], params: Any,
+                   xp: Backend = SCALAR) -> list[Any]:
+        """Return ``x'`` (12 entries) for state ``x`` (12) and input ``u`` (9, INPUT_NAMES)."""
+        return _rhs(x, u, params.constants, xp.sin, xp.cos)
+
+    def rhs(self, params: Any, xp: Backend) -> tuple[Rhs, Any]:
+        """Return ``(f, c)`` with ``f(x, u, c)`` = :meth:`derivative` (no wrapper call)."""
+        return (_rhs if xp is SCALAR else _rhs_numpy), params.constants
+
+    def surge_through_water(self, x: Sequence[Any], current: Sequence[Any] | None,
+                            xp: Backend = SCALAR) -> Any:
+        """Surge speed through the water ``u - (R^T v_c)_x`` (m/s); None: still water."""
+        if current is None:
+            return x[6]
+        cn, ce, cd = current
+        theta, psi = x[4], x[5]
+        cth = xp.cos(theta)
+        return x[6] - (xp.cos(psi) * cth * cn + xp.sin(psi) * cth * ce - xp.sin(theta) * cd)
+
+    def achieved_pitch_torque(self, x: Sequence[Any], u: Sequence[Any], params: Any,
+                              xp: Backend = SCALAR) -> Any:
+        """Ideal torque plus the stern-plane moment ``Muu_ds u_r^2 ds`` (N m)."""
+        still = xp is SCALAR and u[5] == 0.0 and u[6] == 0.0 and u[7] == 0.0
+        u_rel = x[6] if still else self.surge_through_water(x, u[5:8], xp)
+        return u[4] + params.Muu_ds * u_rel * u_rel * u[0]
+
+    def pitch_terms(self, x: Sequence[Any], u: Sequence[Any], params: Any,
+                    xp: Backend = SCALAR) -> PitchTerms:
+        """``q' = f_q + b tau`` with ``b`` the exact ``M^-1[q, M]`` entry (see pitch_terms)."""
+        q_dot = _rhs(x, u, params.constants, xp.sin, xp.cos)[10]
+        return self.split_pitch(q_dot, x, u, params, xp)
+
+    def split_pitch(self, q_dot: Any, x: Sequence[Any], u: Sequence[Any], params: Any,
+                    xp: Backend = SCALAR) -> PitchTerms:
+        """:meth:`pitch_terms` from a known ``q'`` (saves a derivative evaluation)."""
+        tau = self.achieved_pitch_torque(x, u, params, xp)
+        b = params.constants[-1][28]          # M^-1[4, 4], row-major
+        f_q = q_dot - b * tau
+        return PitchTerms(f_q, b, f_q / b, tau)
+
+    def outputs(self, x: Sequence[Any], xd: Sequence[Any], params: Any,
+                xp: Backend = SCALAR) -> SensorOutputs:
+        """Return eta = x[0:6], nu = x[6:12] (without dfz), z' = xd[2], nu' = xd[6:12]."""
+        return SensorOutputs(x[0:6], x[6:12], xd[2], xd[6:12])
+
+    def state_from(self, eta: Sequence[float], nu: Sequence[float]) -> list[float]:
+        """Return ``[eta, nu]``: the state itself."""
+        return [float(v) for v in eta] + [float(v) for v in nu]
+
+    def actuator_coefficients(self, params: Any) -> ActuatorCoefficients:
+        """``Muu_ds``, ``Xuu``, ``Kprop``, ``Xprop`` (floats or per-vehicle arrays)."""
+        return ActuatorCoefficients(params.Muu_ds, params.Xuu, params.Kprop, params.Xprop)
+
+    def load_params(self, path: str | Path | None = None) -> Remus100Params:
+        """Load the vehicle file (default ``config/remus100.yaml``)."""
+        return load_params(path)
+
+    def perturb(self, params: Remus100Params, scales: Mapping[str, float]) -> Remus100Params:
+        """Scale the named coefficients (any field of :class:`Remus100Params`), validated."""
+        fields = {f.name for f in dataclasses.fields(Remus100Params)}
+        unknown = sorted(set(scales) - fields)
+        if unknown:
+            msg = f'unknown REMUS 100 coefficients {unknown}'
+            raise ConfigError(msg)
+        return dataclasses.replace(params, **{k: getattr(params, k) * float(v)
+                                              for k, v in scales.items()})
+
+    def stack(self, params: Sequence[Remus100Params]) -> Remus100Batch:
+        """Per-vehicle arrays for a batch."""
+        return Remus100Batch(params)
+
+
+#: the REMUS 100 model instance
+REMUS100 = Remus100Model()

@@ -1,34 +1,38 @@
 """
-Headless closed-loop runner: a control law around the REMUS 100 Plant or the 3-state model.
+The headless scenario: a control law around the REMUS 100 or the 3-state model.
 
-Lockstep structure (what a DDS lockstep run reproduces): at each control instant
-``t_k = k T_c`` the runner takes ``plant.measure()``, converts it to a
-:class:`VehicleState`, calls ``controller.step(state, reference(t_k), T_c)`` and then
-``plant.step(T_c, ActuatorCommand(pitch_torque=tau))``: the torque is held (zero-order
-hold) over the ``T_c / dt`` physics steps of the period.
+:class:`ScenarioConfig` (``config/scenario_paper.yaml``) names the model, timing,
+reference, actuator and initial state; :func:`make_plant` / :func:`make_batch_plant`
+build the :class:`~auv_dive_sim.plant.Plant` it describes (one vehicle or a batch, any
+model of :data:`auv_dive_sim.models.MODELS`), and :func:`run_scenario` closes the loop
+with the one closed loop of :mod:`auv_dive_sim.closed_loop` (lockstep: measure at t_k,
+the controller steps once, the torque is held over the ``T_c / dt`` physics steps).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 import yaml
 
 from auv_dive_control.errors import ParameterError
 from auv_dive_control.reference import Reference, SinusoidReference
-from auv_dive_control.runlog import RunLog, RunLogBuilder
-from auv_dive_control.state import VehicleState
-from auv_dive_sim.frames import body_velocity_over_ground
+from auv_dive_control.runlog import RunLog
+from auv_dive_sim.closed_loop import (LawRuntime, Observer, measured_state,
+                                      measurement_to_state, run_closed_loop)
+from auv_dive_sim.diving3 import Diving3Params
+from auv_dive_sim.models import MODELS
+from auv_dive_sim.plant import Measurement, Plant, SimConfig
+from auv_dive_sim.remus100 import HYDRO_COEFFICIENTS, REMUS100, Remus100Params
 
-__all__ = ['ScenarioConfig', 'load_scenario', 'run_scenario', 'Diving3Plant',
-           'make_plant', 'perturbed_vehicle', 'measurement_to_state',
+__all__ = ['ScenarioConfig', 'load_scenario', 'run_scenario', 'make_plant',
+           'make_batch_plant', 'sim_config', 'perturbed_vehicle', 'measurement_to_state',
            'HYDRO_COEFFICIENTS']
-
-MODELS = ('remus100', 'diving3')
 
 
 @dataclass(frozen=True)
@@ -39,7 +43,8 @@ class ScenarioConfig:
     Attributes
     ----------
     model
-        ``'remus100'`` (6-DOF Plant) or ``'diving3'`` (the paper's 3-state model).
+        ``'remus100'`` (6-DOF REMUS 100) or ``'diving3'`` (the paper's 3-state model),
+        a name of :data:`auv_dive_sim.models.MODELS`.
     duration
         simulated time, s.
     physics_dt
@@ -51,7 +56,8 @@ class ScenarioConfig:
     dfz_gain
         c of dfz = c z, 1/s.
     actuator_mode
-        ``'ideal'`` pitch torque or ``'fins'`` (stern planes).
+        ``'ideal'`` pitch torque or ``'fins'`` (stern planes); the 3-state model always
+        takes the torque directly (``'ideal'``).
     fin_limit_deg
         stern-plane limit, deg (converted to rad for the Plant).
     u0
@@ -66,7 +72,7 @@ class ScenarioConfig:
         |e_z| above this (m) counts as divergence; the run stops at
         10x this bound.
     sim
-        further :class:`auv_dive_sim.plant.SimConfig` overrides (remus100 only).
+        further :class:`auv_dive_sim.plant.SimConfig` overrides (noise, current, fins...).
 
     """
 
@@ -89,7 +95,7 @@ class ScenarioConfig:
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
-            msg = f'model must be one of {MODELS}, got {self.model!r}'
+            msg = f'model must be one of {tuple(MODELS)}, got {self.model!r}'
             raise ParameterError(msg)
         if self.actuator_mode not in ('ideal', 'fins'):
             msg = f"actuator_mode must be 'ideal' or 'fins', got {self.actuator_mode!r}"
@@ -153,125 +159,81 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
 
 
 # -- plants ---------------------------------------------------------------------------
-class Diving3Plant:
+def sim_config(cfg: ScenarioConfig) -> SimConfig:
+    """Return the simulator settings the scenario implies (``cfg.sim`` overrides them)."""
+    sim: dict[str, Any] = {
+        'dt': cfg.physics_dt, 'actuator_mode': cfg.actuator_mode,
+        'fin_limit': math.radians(cfg.fin_limit_deg), 'speed': cfg.u0,
+        'dfz_enabled': True, 'dfz_gain': cfg.dfz_gain,
+        'initial_eta': list(cfg.initial_eta), 'initial_nu': list(cfg.initial_nu)}
+    sim.update(cfg.sim)
+    if cfg.model == 'diving3':
+        sim['actuator_mode'] = 'ideal'   # the 3-state model takes the torque directly
+    return SimConfig.from_dict(sim)
+
+
+def _model_params(cfg: ScenarioConfig, config: SimConfig, vehicle: Any) -> Any:
+    """Return the model's parameters: REMUS 100 as given (or loaded), or its 3-state form."""
+    remus = vehicle if vehicle is not None else config.load_vehicle()
+    if cfg.model == 'diving3':
+        if isinstance(remus, Diving3Params):
+            return remus
+        return Diving3Params.from_vehicle(remus, cfg.u0, cfg.dfz_gain)
+    return remus
+
+
+def make_plant(cfg: ScenarioConfig, vehicle: Any = None) -> Plant:
     """
-    The 3-state model (auv_dive_sim.diving3) behind the Plant-like interface.
+    Build the one-vehicle plant the scenario names.
 
-    RK4 at ``dt`` with the torque held; ``measure()`` returns the VehicleState directly
-    (``eta = [x, 0, z, 0, theta, 0]``, ``nu = [u0, 0, 0, 0, q, 0]``, ``x`` integrates
-    ``u0 cos(theta)`` as a trajectory for plots).
+    ``vehicle``: REMUS 100 parameters (e.g. perturbed; default from the config dir); the
+    3-state model is reduced from them (or takes :class:`Diving3Params` directly).
     """
-
-    def __init__(self, params: Any, x0: np.ndarray, dt: float) -> None:
-        from auv_dive_sim import diving3
-        self._model = diving3
-        self.params = params
-        self.dt = float(dt)
-        self._x = np.array(x0, dtype=float).reshape(3)
-        self._pos = 0.0
-        self._steps = 0
-        self._tau = 0.0
-
-    @property
-    def t(self) -> float:
-        """Simulation time, s."""
-        return self._steps * self.dt
-
-    @property
-    def x(self) -> np.ndarray:
-        """Copy of ``[z, theta, q]``."""
-        return self._x.copy()
-
-    def step(self, duration: float, tau: float) -> None:
-        """Hold ``tau`` (N m) for ``round(duration / dt)`` RK4 steps."""
-        from auv_dive_sim.integrators import rk4_step
-        f, p, dt = self._model.derivatives, self.params, self.dt
-        for _ in range(int(round(duration / dt))):
-            self._pos += dt * p.u0 * math.cos(self._x[1])
-            self._x = rk4_step(f, self.t, self._x, tau, p, dt)
-            self._steps += 1
-        self._tau = tau
-        if not np.all(np.isfinite(self._x)):
-            msg = f'3-state model diverged at t = {self.t:.3f} s'
-            raise FloatingPointError(msg)
-
-    def measure(self) -> VehicleState:
-        """Return the controller's view (noise-free) at the current time."""
-        z, theta, q = self._x
-        p = self.params
-        z_dot = -p.u0 * theta + p.dfz_gain * z
-        return VehicleState(self.t, np.array([self._pos, 0.0, z, 0.0, theta, 0.0]),
-                            np.array([p.u0, 0.0, 0.0, 0.0, q, 0.0]), float(z_dot),
-                            self._tau)
-
-    def truth(self) -> dict[str, float]:
-        """``f_q``, ``b``, ``b_inv_f_q`` at the current state."""
-        f_q, b, bif = self._model.pitch_terms(self._x, self.params)
-        return {'f_q': f_q, 'b': b, 'b_inv_f_q': bif}
+    config = sim_config(cfg)
+    return Plant(_model_params(cfg, config, vehicle), config, model=MODELS[cfg.model])
 
 
-HYDRO_COEFFICIENTS: tuple[str, ...] = (
-    'Xu_dot', 'Yv_dot', 'Yr_dot', 'Zw_dot', 'Zq_dot', 'Kp_dot', 'Mw_dot', 'Mq_dot',
-    'Nv_dot', 'Nr_dot', 'Xuu', 'Xwq', 'Xqq', 'Xvr', 'Xrr', 'Yvv', 'Yrr', 'Yuv', 'Ywp',
-    'Yur', 'Ypq', 'Zww', 'Zqq', 'Zuw', 'Zuq', 'Zvp', 'Zrp', 'Kpp', 'Mww', 'Mqq', 'Muw',
-    'Muq', 'Mvp', 'Mrp', 'Nvv', 'Nrr', 'Nuv', 'Nur', 'Nwp', 'Npq')
-"""Hydrodynamic coefficients perturbed by :func:`perturbed_vehicle` (added mass and
-damping/lift; the fin terms ``*uu_d*`` belong to the actuator, whose torque -> angle map
-the simulator inverts exactly, and the propeller terms are left nominal)."""
+def make_batch_plant(cfgs: Sequence[ScenarioConfig],
+                     vehicles: Sequence[Any] | None = None) -> Plant:
+    """Build a batch plant: vehicle i from scenario ``cfgs[i]`` and ``vehicles[i]``."""
+    models = {c.model for c in cfgs}
+    if len(models) != 1:
+        msg = f'a batch plant needs one vehicle model, got {sorted(models)}'
+        raise ParameterError(msg)
+    configs = [sim_config(c) for c in cfgs]
+    given = list(vehicles) if vehicles is not None else [None] * len(cfgs)
+    params = [_model_params(c, s, v) for c, s, v in zip(cfgs, configs, given)]
+    return Plant.batch(params, configs, model=MODELS[cfgs[0].model])
 
 
-def perturbed_vehicle(vehicle: Any, rng: np.random.Generator, rel: float = 0.3,
-                      names: tuple[str, ...] = HYDRO_COEFFICIENTS) -> Any:
+def perturbed_vehicle(vehicle: Remus100Params, rng: np.random.Generator, rel: float = 0.3,
+                      names: tuple[str, ...] = HYDRO_COEFFICIENTS) -> Remus100Params:
     """Return a copy of ``vehicle`` with each named coefficient scaled by U(1-rel, 1+rel)."""
     scale = rng.uniform(1.0 - rel, 1.0 + rel, size=len(names))
-    return dataclasses.replace(vehicle, **{n: getattr(vehicle, n) * s
-                                           for n, s in zip(names, scale)})
-
-
-def make_plant(cfg: ScenarioConfig, vehicle: Any = None) -> Any:
-    """Build the plant the scenario names (REMUS Plant or :class:`Diving3Plant`)."""
-    if cfg.model == 'diving3':
-        from auv_dive_sim.diving3 import Diving3Params
-        from auv_dive_sim.remus100 import load_params
-        params = Diving3Params.from_vehicle(vehicle or load_params(), cfg.u0, cfg.dfz_gain)
-        x0 = np.array([cfg.initial_eta[2], cfg.initial_eta[4], cfg.initial_nu[4]])
-        return Diving3Plant(params, x0, cfg.physics_dt)
-    from auv_dive_sim.plant import Plant, SimConfig
-    sim = {'dt': cfg.physics_dt, 'actuator_mode': cfg.actuator_mode,
-           'fin_limit': math.radians(cfg.fin_limit_deg), 'speed': cfg.u0,
-           'dfz_enabled': True, 'dfz_gain': cfg.dfz_gain,
-           'initial_eta': list(cfg.initial_eta), 'initial_nu': list(cfg.initial_nu)}
-    sim.update(cfg.sim)
-    config = SimConfig.from_dict(sim)
-    return Plant(vehicle if vehicle is not None else config.load_vehicle(), config)
-
-
-def measurement_to_state(meas: Any) -> VehicleState:
-    """
-    Convert a :class:`auv_dive_sim.plant.Measurement` to the controller's VehicleState.
-
-    The body velocity is the velocity over ground, as a navigation filter (and the
-    simulator's ``odom`` twist) reports it: it carries the exogenous depth rate dfz,
-    so ``(R nu)_z = z_dot``. The headless loop and the DDS loop thus feed the law the
-    same state.
-    """
-    eta = np.asarray(meas.eta, dtype=float)
-    return VehicleState(float(meas.t), eta,
-                        body_velocity_over_ground(eta, meas.nu, float(meas.z_dot)),
-                        float(meas.z_dot), float(meas.pitch_torque))
+    return REMUS100.perturb(vehicle, dict(zip(names, scale.tolist())))
 
 
 # -- runner ---------------------------------------------------------------------------
+def _law_name(controller: Any) -> str:
+    params = getattr(controller, 'params', None)
+    return str(getattr(params, 'law', 'unknown'))
+
+
 def run_scenario(controller: Any, cfg: ScenarioConfig, vehicle: Any = None,
-                 plant: Any = None,
-                 reference: Callable[[float], Reference] | None = None) -> RunLog:
+                 plant: Plant | None = None,
+                 reference: Callable[[float], Reference] | None = None, *,
+                 truth: bool = True, observer: Observer | None = None,
+                 to_state: Callable[[Measurement], Any] | None = None) -> RunLog:
     """
     Close the loop for ``cfg.duration`` and return the run log.
 
     Parameters
     ----------
     controller
-        any law from :func:`auv_dive_control.laws.make_controller`.
+        a law from :func:`auv_dive_control.laws.make_controller` (wrapped with the
+        reference into :class:`~auv_dive_sim.closed_loop.LawRuntime`), or a controller
+        runtime (``control(state) -> output``, ``internal_names``; it owns its reference,
+        so ``reference`` must then be None).
     cfg
         the scenario.
     vehicle
@@ -280,62 +242,34 @@ def run_scenario(controller: Any, cfg: ScenarioConfig, vehicle: Any = None,
         a prebuilt plant (overrides ``cfg.model``/``vehicle``).
     reference
         ``t -> Reference``; default the scenario's sinusoid.
+    truth
+        log the plant truth ``b_inv_f_q`` (False: NaN, cheaper).
+    observer
+        per-period hook of :func:`auv_dive_sim.closed_loop.run_closed_loop`.
+    to_state
+        measurement -> controller state (default :func:`measurement_to_state`, or the
+        measured state as it is for a model whose ``nu`` needs no dfz correction).
 
     The run stops early when the plant diverges, the state turns non-finite or
     ``|e_z| > 10 * divergence_bound``; ``meta['stopped_at']`` is then the time.
 
     """
     plant = plant if plant is not None else make_plant(cfg, vehicle)
-    ref_fn = reference or cfg.reference()
     tc = cfg.control_period
-    n = int(round(cfg.duration / tc))
-    is_remus = not isinstance(plant, Diving3Plant)
-    if is_remus:
-        from auv_dive_sim.plant import ActuatorCommand
-    names = tuple(controller.internal_names)
-    idx = {k: names.index(k) for k in ('theta_d', 'q_d', 'e_theta', 'e_q', 'saturated')
-           if k in names}
-    log = RunLogBuilder(names, {'law': controller.params.law, 'model': cfg.model,
-                                'actuator_mode': cfg.actuator_mode,
-                                'control_period': tc, 'transient': cfg.transient,
-                                'divergence_bound': cfg.divergence_bound})
-    stop = 10.0 * cfg.divergence_bound
-    stopped_at = None
-    nan = float('nan')
-    for _ in range(n):
-        if is_remus:
-            meas = plant.measure()
-            state = measurement_to_state(meas)
-            ds = float(meas.stern_plane)
-        else:
-            state = plant.measure()
-            ds = 0.0
-        ref = ref_fn(state.t)
-        tau = controller.step(state, ref, tc)
-        ints = controller.internals()
-        truth = plant.truth()
-        eta, nu = state.eta, state.nu
-        e_z = float(eta[2]) - ref.z_d
-        log.append(ints, t=state.t, z=eta[2], z_d=ref.z_d, z_d_dot=ref.z_d_dot,
-                   z_dot=state.z_dot, theta=eta[4], q=nu[4],
-                   theta_d=ints[idx['theta_d']] if 'theta_d' in idx else nan,
-                   q_d=ints[idx['q_d']] if 'q_d' in idx else nan, e_z=e_z,
-                   e_theta=ints[idx['e_theta']] if 'e_theta' in idx else nan,
-                   e_q=ints[idx['e_q']] if 'e_q' in idx else nan, tau_cmd=tau,
-                   tau_achieved=state.tau_achieved, stern_plane=ds,
-                   saturated=ints[idx['saturated']] if 'saturated' in idx else nan,
-                   b_inv_f_q=truth['b_inv_f_q'], x=eta[0], y=eta[1], psi=eta[5])
-        if not (math.isfinite(tau) and abs(e_z) < stop and np.all(np.isfinite(eta))):
-            stopped_at = state.t
-            break
-        try:
-            if is_remus:
-                plant.step(tc, ActuatorCommand(pitch_torque=tau, speed=cfg.u0))
-            else:
-                plant.step(tc, tau)
-        except FloatingPointError:
-            stopped_at = plant.t
-            break
-    out = log.finish()
-    out.meta['stopped_at'] = stopped_at
-    return out
+    if hasattr(controller, 'control'):
+        if reference is not None:
+            msg = 'a controller runtime owns its reference: pass reference=None'
+            raise ParameterError(msg)
+        runtime = controller
+    else:
+        runtime = LawRuntime(controller, reference or cfg.reference(), tc)
+    if to_state is None:
+        # looked up here (module global) so that a test may substitute the conversion
+        to_state = (measurement_to_state if plant.model.nu_lacks_exogenous_heave
+                    else measured_state)
+    meta = {'law': _law_name(runtime), 'model': cfg.model,
+            'actuator_mode': cfg.actuator_mode, 'control_period': tc,
+            'transient': cfg.transient, 'divergence_bound': cfg.divergence_bound}
+    return run_closed_loop(plant, runtime, int(round(cfg.duration / tc)), tc, cfg.u0,
+                           10.0 * cfg.divergence_bound, meta, to_state=to_state,
+                           truth=truth, observer=observer)

@@ -15,7 +15,8 @@ from pathlib import Path
 
 from auv_dive_control.laws import make_controller
 from auv_dive_control.metrics import compute_metrics, format_table
-from auv_dive_control.params import ParameterError, load_params_file, validate
+from auv_dive_control.errors import ParameterError
+from auv_dive_control.params import load_params_file, validate
 from auv_dive_control.plots import plot_all
 from auv_dive_control.runlog import RunLog
 from auv_dive_sim.scenario import load_scenario, run_scenario

@@ -15,6 +15,9 @@ auv_dive_simulator:
     speed_kp: 30.0                # speed hold: thrust = -Xuu u_c|u_c| + kp e + ki int e, N/(m/s)
     speed_ki: 10.0                # speed-hold integral gain, N/m
     thrust_max: 20.0              # propeller thrust limit (both directions), N
+    torque_limit: 100.0           # ideal pitch-torque limit (both directions), N m: larger
+                                  #   commands are clipped (and reported)
+    speed_max: 2.5                # largest surge speed set-point (both directions), m/s
     dfz_enabled: true             # the paper's exogenous heave term dfz = dfz_gain * z in z'
     dfz_gain: 0.01                # c in dfz = c z, 1/s (paper: 0.01)
     current_enabled: false        # constant water current

@@ -114,16 +114,17 @@ def test_batched_is_the_default_and_single_runs_stay_selectable(tmp_path: Path) 
 
 def test_non_finite_input_falls_back_to_single_runs(tmp_path: Path, monkeypatch) -> None:
     """A law input turning non-finite raises in the batch, so the runner retries run by run."""
+    from auv_dive_sim.plant import Plant
     tasks = make_tasks(load_campaign(_campaign(tmp_path, draws=2, duration=4.0)))
-    real = batched.BatchPlant.measure_all
+    real = Plant.measure
 
-    def poisoned(self, xd):
-        eta, nu, z_dot = real(self, xd)
-        if self.steps >= 100:
-            nu[4, 1] = np.nan
-        return eta, nu, z_dot
+    def poisoned(self):
+        meas = real(self)
+        if self.batched and self.t >= 2.0:
+            meas.nu[4, 1] = np.nan
+        return meas
 
-    monkeypatch.setattr(batched.BatchPlant, 'measure_all', poisoned)
+    monkeypatch.setattr(Plant, 'measure', poisoned)
     monkeypatch.setattr(batched, 'MIN_BATCH', 2)    # the runner's call goes vectorised
     with pytest.raises(ValueError, match='controller input nu is not finite'):
         batched.run(tasks, min_batch=2)
@@ -141,13 +142,3 @@ def test_small_batches_run_one_at_a_time(tmp_path: Path, monkeypatch) -> None:
     single = batched.run(tasks)
     assert calls == tasks
     _assert_same(single, batched.run(tasks, min_batch=2), tasks)
-
-
-def test_body_velocity_over_ground_batch_matches_frames() -> None:
-    from auv_dive_sim.frames import body_velocity_over_ground
-    rng = np.random.default_rng(8)
-    eta, nu, z_dot = rng.normal(0, 0.5, (6, 5)), rng.normal(0, 1, (6, 5)), rng.normal(0, 1, 5)
-    out = batched.body_velocity_over_ground_batch(eta, nu, z_dot)
-    for i in range(5):
-        np.testing.assert_allclose(out[:, i], body_velocity_over_ground(
-            eta[:, i], nu[:, i], z_dot[i]), rtol=1e-14, atol=1e-15)

@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from auv_dive_sim.actuators import (fin_pitch_moment, fin_step, propeller_roll_torque,
-                                    speed_hold, stern_plane_for_torque)
+from auv_dive_core.backend import batch
+from auv_dive_sim.actuators import (fin_advance, fin_lag_factor, fin_pitch_moment, fin_step,
+                                    propeller_roll_torque, speed_hold, stern_plane_for_torque)
 from auv_dive_sim.plant import ActuatorCommand, Plant, SimConfig
 from auv_dive_sim.remus100 import load_params
 
@@ -128,3 +129,30 @@ def test_direct_stern_plane_wins(params):
     plant.step(0.05, ActuatorCommand(pitch_torque=3.0, stern_plane=0.1, rudder=-0.05))
     meas = plant.measure()
     np.testing.assert_allclose([meas.stern_plane, meas.rudder], [0.1, -0.05], rtol=1e-12)
+
+
+def test_batch_forms_equal_the_float_forms_element_by_element(params):
+    """fin_advance / speed_hold / torque -> angle over (n,) arrays = the float calls."""
+    xp = batch(5)
+    angle = np.array([0.0, 0.1, -0.2, LIMIT, 0.05])
+    command = np.array([0.3, 0.1, -1.0, -LIMIT, 0.06])
+    limit = np.array([LIMIT, LIMIT, 0.2, LIMIT, 0.1])
+    lag = np.array([fin_lag_factor(DT, t) for t in (0.1, 0.0, 0.2, 0.1, 0.05)])
+    out = fin_advance(angle, command, limit, RATE * DT, lag, xp)
+    for i in range(5):
+        assert out[i] == fin_advance(float(angle[i]), float(command[i]), float(limit[i]),
+                                     RATE * DT, float(lag[i]))
+    assert fin_lag_factor(DT, 0.0) == 1.0
+    u_rel = np.array([1.54, 0.0, 1.2, 3.0, 1.5])
+    u_cmd = np.array([1.54, 3.0, 1.0, 1.0, -1.0])
+    integral = np.array([0.0, 0.2, -0.1, 0.5, 0.0])
+    thrust, new = speed_hold(u_rel, u_cmd, integral, DT, params.Xuu, 30.0, 10.0, 20.0, xp)
+    for i in range(5):
+        t1, n1 = speed_hold(float(u_rel[i]), float(u_cmd[i]), float(integral[i]), DT,
+                            params.Xuu, 30.0, 10.0, 20.0)
+        assert (thrust[i], new[i]) == (t1, n1)
+    assert thrust[1] == 20.0 and new[1] == 0.2          # saturated: integral frozen
+    ds = stern_plane_for_torque(np.array([1.0, -2.0]), np.array([1.54, 0.1]), params.Muu_ds,
+                                0.5, batch(2))
+    assert ds[0] == stern_plane_for_torque(1.0, 1.54, params.Muu_ds, 0.5)
+    assert ds[1] == stern_plane_for_torque(-2.0, 0.1, params.Muu_ds, 0.5)

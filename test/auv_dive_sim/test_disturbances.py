@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from auv_dive_sim.disturbances import NOISE_BLOCK, NoiseBank, SensorNoise
 from auv_dive_sim.plant import ActuatorCommand, Plant, SimConfig
 from auv_dive_sim.remus100 import load_params, rotation_ned_from_body
 
@@ -72,3 +73,37 @@ def test_sensor_noise_seeded_and_sized(params):
     assert abs(depth.mean()) < 4 * 0.02 / math.sqrt(4000)
     # the true state is untouched by the noise
     np.testing.assert_array_equal(plant.x, Plant(params, cfg).x)
+
+
+def _noise(seed):
+    return SensorNoise(seed, 0.1, 0.01, 0.002, 0.01, 0.001, 0.005, 0.01)
+
+
+def test_noise_bank_stream_is_each_vehicles_own():
+    """Blocks of draws = one draw per measurement; a vehicle's noise ignores its batch."""
+    ref = _noise(5)
+    zeros = np.zeros(6)
+    expected = [ref.apply(zeros, zeros, 0.0, zeros) for _ in range(NOISE_BLOCK + 10)]
+    one = NoiseBank([_noise(5)], batched=False)
+    many = NoiseBank([_noise(1), None, _noise(5)], batched=True)
+    for e in expected:
+        d1, dn = one.next(), many.next()
+        np.testing.assert_array_equal(one.eta_std * d1[0:6], e[0])
+        np.testing.assert_array_equal(many.eta_std[:, 2] * dn[0:6, 2], e[0])
+        np.testing.assert_array_equal(many.nu_std[:, 2] * dn[6:12, 2], e[1])
+        assert many.depth_rate_std[2] * dn[12, 2] == e[2]
+        np.testing.assert_array_equal(many.acceleration_std[2] * dn[13:19, 2], e[3])
+        np.testing.assert_array_equal(dn[:, 1], 0.0)           # no noise source: zero
+    with pytest.raises(ValueError, match='one source'):
+        NoiseBank([None, None], batched=False)
+
+
+def test_noise_bank_save_restore_mid_block():
+    bank = NoiseBank([_noise(3)], batched=False)
+    for _ in range(100):
+        bank.next()
+    saved = bank.get_state()
+    after = [bank.next().copy() for _ in range(300)]     # crosses a block boundary
+    other = NoiseBank([_noise(99)], batched=False)
+    other.set_state(saved)
+    np.testing.assert_array_equal([other.next().copy() for _ in range(300)], after)

@@ -119,3 +119,16 @@ def test_body_velocity_over_ground_recovers_depth_rate() -> None:
         np.testing.assert_allclose(rot @ out[:3], rot @ nu[:3] + [0.0, 0.0, dfz],
                                    atol=1e-14)
         np.testing.assert_array_equal(out[3:], nu[3:])
+
+
+def test_body_velocity_over_ground_batch_matches_one_vehicle() -> None:
+    rng = np.random.default_rng(8)
+    eta, nu, z_dot = rng.normal(0, 0.5, (6, 5)), rng.normal(0, 1, (6, 5)), rng.normal(0, 1, 5)
+    nu_copy = nu.copy()
+    out = frames.body_velocity_over_ground(eta, nu, z_dot)
+    np.testing.assert_array_equal(nu, nu_copy)
+    for i in range(5):
+        np.testing.assert_allclose(out[:, i], frames.body_velocity_over_ground(
+            eta[:, i], nu[:, i], z_dot[i]), rtol=1e-14, atol=1e-15)
+        rot = frames.euler_to_rotation(eta[3, i], eta[4, i], eta[5, i])
+        np.testing.assert_allclose((rot @ out[:3, i])[2], z_dot[i], atol=1e-14)

@@ -6,9 +6,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from auv_dive_sim.integrators import rk4_integrate, rk4_step, rk4_step_list
-from auv_dive_sim.remus100 import (Remus100Batch, derivatives, derivatives_batch, load_params,
-                                   rhs_list, zero_input)
+from auv_dive_core.backend import batch
+from auv_dive_sim.integrators import rk4_integrate, rk4_step, rk4_step_list, rk4_step_rows
+from auv_dive_sim.remus100 import (REMUS100, Remus100Batch, derivatives, derivatives_batch,
+                                   load_params, rhs_list, zero_input)
 
 
 @pytest.fixture(scope='module')
@@ -75,3 +76,15 @@ def test_rk4_integrate_trajectory_and_bad_count(params):
                                                        0.01, 10), rtol=0, atol=0)
     with pytest.raises(ValueError, match='n_steps must be >= 0'):
         rk4_integrate(derivatives, 0.0, X0, U, params, 0.01, -1)
+
+
+def test_row_step_of_a_batch_equals_the_list_step(params):
+    """The batch RK4 (rows of (12, n)) against the one-vehicle float-list RK4."""
+    f, c = REMUS100.rhs(Remus100Batch([params] * 4), batch(4))
+    xs = np.tile(X0[:, None], (1, 4)) + 0.01 * np.arange(4)
+    copy = xs.copy()
+    out = rk4_step_rows(f, xs, [np.full(4, v) for v in U], c, 0.01)
+    np.testing.assert_array_equal(xs, copy)
+    for i in range(4):
+        one = rk4_step_list(rhs_list, xs[:, i].tolist(), U.tolist(), params, 0.01)
+        np.testing.assert_allclose(out[:, i], one, rtol=1e-14, atol=1e-15)

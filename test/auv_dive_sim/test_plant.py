@@ -181,3 +181,135 @@ def test_no_propeller_torque_goes_straight(params):
     x = plant.x
     np.testing.assert_allclose(x[[1, 3, 4, 5, 7, 8, 9, 10, 11]], 0.0, atol=1e-12)
     np.testing.assert_allclose(x[0], 1.54 * 300.0, rtol=1e-9)
+
+
+# -- command limits: every finite command keeps the plant finite ------------------------
+def test_ideal_torque_is_clipped_to_its_limit_and_reported(params):
+    plant = Plant(params, SimConfig(torque_limit=40.0))
+    res = plant.step(0.05, ActuatorCommand(pitch_torque=1e9))
+    assert res.finite and res.clipped.pitch_torque and res.clipped.any()
+    assert res.applied.pitch_torque == 40.0 and plant.last_step is res
+    assert plant.measure().pitch_torque == 40.0 == plant.inputs[4]
+    res = plant.step(0.05, ActuatorCommand(pitch_torque=-39.0))
+    assert not res.clipped.any() and plant.measure().pitch_torque == -39.0
+    assert SimConfig().torque_limit == 100.0          # the documented default
+
+
+@pytest.mark.parametrize('mode', ['ideal', 'fins'])
+def test_huge_finite_commands_leave_the_plant_finite(params, mode):
+    """A 1e9 N m torque (then 1e300) held for 10 min: clipped or saturated, never NaN."""
+    plant = Plant(params, SimConfig(actuator_mode=mode))
+    for tau in (1e9, -1e300):
+        res = plant.step(300.0, ActuatorCommand(pitch_torque=tau, speed=1e9, rudder=-1e9))
+        assert res.finite and np.all(np.isfinite(plant.x))
+        assert res.clipped == (True, False, True, True)
+        assert res.applied.speed == 2.5 and res.applied.rudder == -SimConfig().fin_limit
+    m = plant.measure()
+    assert np.all(np.isfinite(m.eta)) and np.all(np.isfinite(m.nu))
+    assert abs(m.rudder) <= SimConfig().fin_limit and abs(m.stern_plane) <= SimConfig().fin_limit
+    assert abs(plant.inputs[2]) <= SimConfig().thrust_max
+    res = plant.step(1.0, ActuatorCommand(stern_plane=7.0))
+    assert res.clipped.stern_plane and res.applied.stern_plane == SimConfig().fin_limit
+
+
+def test_fins_report_a_torque_beyond_their_authority(params):
+    plant = Plant(params, SimConfig(actuator_mode='fins'))
+    authority = abs(params.Muu_ds) * 1.54 ** 2 * SimConfig().fin_limit     # about 3.8 N m
+    assert not plant.step(0.05, ActuatorCommand(pitch_torque=0.9 * authority)).clipped.any()
+    res = plant.step(0.05, ActuatorCommand(pitch_torque=1.1 * authority))
+    assert res.clipped.pitch_torque and res.applied.pitch_torque == 1.1 * authority
+
+
+def test_limit_config_errors():
+    with pytest.raises(ConfigError, match='torque_limit must be > 0'):
+        SimConfig(torque_limit=0.0)
+    with pytest.raises(ConfigError, match=r'speed must be within \+-speed_max \(2.0 m/s\)'):
+        SimConfig(speed=2.2, speed_max=2.0)
+    with pytest.raises(ValueError, match='cmd.speed must be finite'):
+        Plant(load_params(), SimConfig()).step(0.1, ActuatorCommand(speed=float('nan')))
+
+
+# -- a batch is the same plant with a batch axis ---------------------------------------
+def _configs():
+    base = dict(actuator_mode='fins', current_enabled=True, noise_enabled=True)
+    return [SimConfig(**base, noise_seed=4, current_ned=(0.1, 0.2, 0.0), fin_limit=0.2),
+            SimConfig(**base, noise_seed=9, current_ned=(-0.2, 0.0, 0.05), speed=1.3),
+            SimConfig(actuator_mode='fins', fin_time_constant=0.0, dfz_gain=0.02)]
+
+
+def _drive(plant, k):
+    n = 3 if plant.batched else None
+    scale = np.array([1.0, -2.0, 0.5]) if n else 1.0
+    if k < 40:
+        return ActuatorCommand(pitch_torque=scale * math.sin(0.1 * k), rudder=0.05)
+    if k < 60:
+        return ActuatorCommand(stern_plane=scale * 0.1, speed=2.0)
+    return ActuatorCommand(pitch_torque=scale * 9.0)       # beyond the fins' authority
+
+
+def test_batch_plant_equals_single_plants(params):
+    vehicles = [params, dataclasses.replace(params, Mqq=-150.0, B=300.0), params]
+    cfgs = _configs()
+    many = Plant.batch(vehicles, cfgs)
+    singles = [Plant(v, c) for v, c in zip(vehicles, cfgs)]
+    for k in range(80):
+        cmd = _drive(many, k)
+        res = many.step(0.05, cmd)
+        assert res.finite.shape == (3,) and np.all(res.finite)
+        for i, one in enumerate(singles):
+            scale = (1.0, -2.0, 0.5)[i]
+            c1 = _drive(one, k)
+            c1 = c1._replace(**{f: (None if v is None else (v * scale if f in (
+                'pitch_torque', 'stern_plane') else v)) for f, v in c1._asdict().items()})
+            r1 = one.step(0.05, c1)
+            assert tuple(bool(np.asarray(c)[i]) for c in res.clipped) == tuple(r1.clipped)
+    mb, tb = many.measure(), many.truth()
+    for i, one in enumerate(singles):
+        m1, t1 = one.measure(), one.truth()
+        np.testing.assert_allclose(many.x[:, i], one.x, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(mb.eta[:, i], m1.eta, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(mb.nu_dot[:, i], m1.nu_dot, rtol=1e-9, atol=1e-11)
+        np.testing.assert_allclose([mb.z_dot[i], mb.stern_plane[i], mb.pitch_torque[i]],
+                                   [m1.z_dot, m1.stern_plane, m1.pitch_torque], rtol=1e-10,
+                                   atol=1e-12)
+        for key in ('f_q', 'b', 'b_inv_f_q', 'tau', 'q_dot', 'dfz', 'thrust'):
+            np.testing.assert_allclose(tb[key][i], t1[key], rtol=1e-9, atol=1e-12, err_msg=key)
+    assert any(np.any(c) for c in many.last_step.clipped)
+
+
+def test_batch_vehicle_does_not_depend_on_its_neighbours(params):
+    cfgs = _configs()
+    full = Plant.batch([params] * 3, cfgs)
+    pair = Plant.batch([params] * 2, cfgs[1:])
+    for k in range(60):
+        cmd = _drive(full, k)
+        full.step(0.05, cmd)
+        pair.step(0.05, cmd._replace(**{f: (v[1:] if isinstance(v, np.ndarray) else v)
+                                        for f, v in cmd._asdict().items()}))
+    np.testing.assert_array_equal(full.x[:, 1:], pair.x)
+    np.testing.assert_array_equal(full.measure().eta[:, 1:], pair.measure().eta)
+
+
+def test_batch_keeps_stepping_the_finite_vehicles(params):
+    many = Plant.batch([params] * 2, [SimConfig()] * 2)
+    state = many.get_state()
+    state['x'][6][0] = float('inf')        # vehicle 0's surge turns infinite
+    many.set_state(state)
+    res = many.step(0.1, ActuatorCommand(pitch_torque=1.0))
+    np.testing.assert_array_equal(res.finite, [False, True])
+    one = Plant(params, SimConfig())
+    one.step(0.1, ActuatorCommand(pitch_torque=1.0))
+    np.testing.assert_allclose(many.x[:, 1], one.x, rtol=1e-13, atol=1e-15)
+    with pytest.raises(FloatingPointError, match='simulation diverged'):
+        one.set_state({**one.get_state(), 'x': [float('nan')] * 12})
+        one.step(0.01, ActuatorCommand())
+
+
+def test_batch_construction_errors(params):
+    with pytest.raises(ConfigError, match='one config per vehicle'):
+        Plant.batch([params] * 2, [SimConfig()])
+    with pytest.raises(ConfigError, match='one physics step and one actuator mode'):
+        Plant.batch([params] * 2, [SimConfig(), SimConfig(dt=0.02)])
+    with pytest.raises(ValueError, match='cmd.pitch_torque must be a number or 2 numbers'):
+        Plant.batch([params] * 2, [SimConfig()] * 2).step(
+            0.1, ActuatorCommand(pitch_torque=np.ones(3)))

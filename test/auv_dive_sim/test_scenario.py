@@ -107,3 +107,31 @@ def test_scenario_file_errors(tmp_path: Path) -> None:
         ScenarioConfig(physics_dt=0.015)
     with pytest.raises(ParameterError, match="actuator_mode must be 'ideal' or 'fins'"):
         ScenarioConfig(actuator_mode='torque')
+
+
+def test_plants_of_the_scenario_models() -> None:
+    from auv_dive_sim.diving3 import DIVING3
+    from auv_dive_sim.remus100 import REMUS100
+    from auv_dive_sim.scenario import make_batch_plant, sim_config
+    three = ScenarioConfig(model='diving3')             # default actuator_mode 'fins'
+    assert sim_config(three).actuator_mode == 'ideal'   # the 3-state model takes tau
+    plant = make_plant(three)
+    assert plant.model is DIVING3 and plant.x.tolist() == [10.0, 0.0, 0.0, 0.0]
+    assert make_plant(ScenarioConfig()).model is REMUS100
+    noisy = ScenarioConfig(sim={'noise_enabled': True, 'noise_seed': 3})
+    many = make_batch_plant([ScenarioConfig(), noisy])
+    assert many.n == 2 and many.configs[1].noise_seed == 3
+    with pytest.raises(ParameterError, match='one vehicle model'):
+        make_batch_plant([ScenarioConfig(), three])
+
+
+def test_a_runtime_owns_its_reference() -> None:
+    from auv_dive_sim.closed_loop import LawRuntime
+    rt = LawRuntime(make_controller(_params('pid')), ScenarioConfig().reference(), 0.02)
+    cfg = ScenarioConfig(duration=1.0)
+    log = run_scenario(rt, cfg)
+    ref_log = run_scenario(make_controller(_params('pid')), cfg)
+    np.testing.assert_array_equal(log['tau_cmd'], ref_log['tau_cmd'])
+    assert log.meta['law'] == 'pid'
+    with pytest.raises(ParameterError, match='owns its reference'):
+        run_scenario(rt, cfg, reference=cfg.reference())
