@@ -1,15 +1,19 @@
-"""Depth references: the paper's sinusoid (4.2) and a set-point prefilter."""
+"""Depth references: the paper's sinusoid (4.2), a set-point prefilter, and the source
+that switches between them for the controller runtime."""
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
 
 from auv_dive_control.errors import ParameterError
 
-__all__ = ['Reference', 'SinusoidReference', 'ReferencePrefilter']
+__all__ = ['Reference', 'SinusoidReference', 'ReferencePrefilter', 'ReferenceSource',
+           'REFERENCE_MODES']
+
+REFERENCE_MODES = ('sinusoid', 'topic')
 
 
 class Reference(NamedTuple):
@@ -109,10 +113,94 @@ class ReferencePrefilter:
         """Return the current reference without advancing."""
         return Reference(float(self._x[0]), float(self._x[1]), float(self._x[2]))
 
-    def get_state(self) -> dict:
+    def get_state(self) -> dict[str, np.ndarray]:
         """Return a copy of the filter state."""
         return {'x': self._x.copy()}
 
-    def set_state(self, state: dict) -> None:
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
         """Restore a state from :meth:`get_state`."""
         self._x = np.array(state['x'], dtype=float).reshape(3)
+
+
+class ReferenceSource:
+    """
+    The controller's reference: the sinusoid (4.2), set-points through the prefilter, or a
+    function of time.
+
+    ``mode`` ``'sinusoid'``: ``z_d(t)`` of :class:`SinusoidReference` at the state's time.
+    ``'topic'``: the latest set-point (:meth:`set_setpoint`) through a
+    :class:`ReferencePrefilter` stepped by each control step's ``dt``; before any
+    set-point the target is the depth where the filter started. A ``function``
+    (``t -> Reference``) overrides both (headless runs, replay with another reference).
+
+    Bumpless restarts: :meth:`restart` (and switching the mode to ``'topic'``) makes the
+    next :meth:`at` start the prefilter at rest at the current depth, toward the held
+    set-point, so ``z_d`` never jumps to a value of an earlier episode.
+    """
+
+    def __init__(self, mode: str = 'sinusoid', sinusoid: SinusoidReference | None = None,
+                 prefilter_omega: float = 0.1,
+                 function: Callable[[float], Reference] | None = None) -> None:
+        self._mode = 'sinusoid'
+        self.set_mode(mode)
+        self.sinusoid = sinusoid or SinusoidReference()
+        self.prefilter = ReferencePrefilter(prefilter_omega)
+        self.function = function
+        self.setpoint: float | None = None
+        self._restart = True
+        self._hold = 0.0
+
+    @property
+    def mode(self) -> str:
+        """``'sinusoid'`` or ``'topic'``."""
+        return self._mode
+
+    def set_mode(self, mode: str) -> None:
+        """Switch the mode; entering ``'topic'`` restarts the prefilter at the next step."""
+        if mode not in REFERENCE_MODES:
+            msg = f'reference.mode must be one of {REFERENCE_MODES}, got {mode!r}'
+            raise ParameterError(msg)
+        if mode == 'topic' and self._mode != 'topic':
+            self._restart = True
+        self._mode = mode
+
+    def set_prefilter_omega(self, omega: float) -> None:
+        """Change the prefilter bandwidth (rad/s), keeping its state."""
+        if omega != self.prefilter.omega:
+            new = ReferencePrefilter(omega)
+            new.set_state(self.prefilter.get_state())
+            self.prefilter = new
+
+    def set_setpoint(self, z: float) -> None:
+        """Take a depth set-point, m; ValueError (state unchanged) if not finite."""
+        if not math.isfinite(z):
+            msg = f'depth set-point must be finite, got {z}'
+            raise ValueError(msg)
+        self.setpoint = float(z)
+
+    def restart(self) -> None:
+        """Start the prefilter at the current depth at the next step (bumpless)."""
+        self._restart = True
+
+    def at(self, t: float, z: float, dt: float) -> Reference:
+        """Return the reference for the step at time ``t`` (s), depth ``z`` (m), of ``dt`` (s)."""
+        if self.function is not None:
+            return self.function(t)
+        if self._mode == 'sinusoid':
+            return self.sinusoid(t)
+        if self._restart:
+            self._restart = False
+            self.prefilter.reset(z)
+            self._hold = float(z)
+        target = self._hold if self.setpoint is None else self.setpoint
+        return self.prefilter.step(target, dt)
+
+    def peek(self, t: float, z: float) -> Reference:
+        """Return the reference at ``t`` without advancing anything (for safe outputs)."""
+        if self.function is not None:
+            return self.function(t)
+        if self._mode == 'sinusoid':
+            return self.sinusoid(t)
+        if self._restart:
+            return Reference(float(z), 0.0, 0.0)
+        return self.prefilter.output()

@@ -53,12 +53,15 @@ def spin_until_done(executor: Any, node: Node) -> None:
         executor.spin_until_future_complete(done, timeout_sec=0.5)
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             executor_factory: Callable[[Node], Any] | None = None) -> int:
     """
     Init rclpy, build the node, spin it until shutdown; return the exit code.
 
     A :class:`StartupError` or a refused parameter (from ``--params-file``) prints one
     clear line to stderr and returns 1, so the process exits non-zero.
+    ``executor_factory(node)`` chooses the executor for the node (default: the
+    EventsExecutor on the node's context).
     """
     from rclpy.exceptions import (InvalidParameterTypeException,
                                   InvalidParameterValueException)
@@ -74,7 +77,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
                 ValueError) as exc:
             print(f'error: {exc}', file=sys.stderr, flush=True)
             return 1
-        executor = EventsExecutor(context=node.context)
+        executor = (executor_factory(node) if executor_factory is not None
+                    else EventsExecutor(context=node.context))
         executor.add_node(node)
         spin_until_done(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
