@@ -3,11 +3,13 @@
 Each control instant t_k: the plant's measurement goes out as ``odom`` (ENU/FLU, built
 by ``auv_dive_ros.conversions.state_to_odometry``: velocity over ground), ``fins``
 (achieved angles, ``effort[0]`` = achieved pitch moment) and ``sim/truth`` (labels
-``t, f_q, b, b_inv_f_q, dfz, tau``) as the simulator node publishes them; the
-controller steps on the state read back from the odom message with ``tau_achieved``
-None (the controller node's default) and its command goes out as ``cmd/pitch_torque``
-stamped t_k, then ``controller/internals`` with the node's layout (``t, z_d, z_d_dot,
-z_d_ddot, tau_cmd, safe`` then the law's names), and ``clock``. Log time = sim time.
+``t, f_q, b, b_inv_f_q, dfz, tau``) as the simulator node publishes them; the state read
+back from the odom message goes through the controller runtime
+(:meth:`auv_dive_control.runtime.ControllerRuntime.control`, the controller node's own
+runtime with the node parameters bringup gives it) and its command goes out as
+``cmd/pitch_torque`` stamped t_k, then ``controller/internals`` (the runtime's row:
+``t, z_d, z_d_dot, z_d_ddot, tau_cmd, safe`` then the law's names), and ``clock``.
+Log time = the period's sim time t_k (as lockstep bags of the real nodes).
 
 The law is the one the given controller file names; the plant is the scenario's (the
 paper scenario drives real stern planes, ``actuator_mode: fins``: there the ``paper``
@@ -15,13 +17,47 @@ law diverges by design, use ``controller_robust.yaml`` for a run that tracks). T
 controller node's and simulator's parameter files (built as ``bringup`` builds them)
 are embedded too, so replay and report read the bag exactly as a bringup bag. Used by
 tests and benchmarks, and to make a bag of a headless run.
+
+The per-period loop is :func:`_closed_loop` with an observer that writes the messages;
+it is the shape of ``auv_dive_sim.closed_loop`` (plant -> state -> ``control(state)`` ->
+plant), which replaces it once that lands.
 """
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
+from typing import Any, Callable
 
+import numpy as np
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+
+from auv_dive_bringup import dive as bringup
+from auv_dive_control import params as cparams
+from auv_dive_control.runtime import ControllerRuntime, ControlOutput
+from auv_dive_control.runtime_config import RuntimeConfig
+from auv_dive_control.state import VehicleState
+from auv_dive_ros import contract
+from auv_dive_ros import conversions as conv
+from auv_dive_sim.plant import ActuatorCommand
+from auv_dive_sim.scenario import load_scenario, make_plant
+
+from .msgdefs import serialize, typestore
 from .writer import BagWriter, qos_dict, run_config
+
+Observer = Callable[[Any, VehicleState, ControlOutput], None]
+
+
+def _closed_loop(plant: Any, runtime: ControllerRuntime, n: int, tc: float, u0: float,
+                 read_state: Callable[[Any], VehicleState], observe: Observer) -> None:
+    """n control periods: measure, state, ``runtime.control``, observe, hold for ``tc``."""
+    for _ in range(n):
+        meas = plant.measure()
+        state = read_state(meas)
+        out = runtime.control(state)
+        observe(meas, state, out)
+        plant.step(tc, ActuatorCommand(pitch_torque=out.tau, speed=u0))
 
 
 def record_headless(path: str | os.PathLike[str], controller_params_file: str | Path,
@@ -36,35 +72,19 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
         duration: override the scenario's duration, s.
         frame_id: frame of the pitch-torque command ('base_link' FLU or 'base_link_frd').
     """
-    import tempfile
-
-    from rclpy.serialization import serialize_message
-    from rosgraph_msgs.msg import Clock
-
-    from auv_dive_control import params as cparams
-    from auv_dive_control.laws import make_controller
-    from auv_dive_sim.scenario import load_scenario, make_plant
-    from auv_dive_control.state import VehicleState
-    from auv_dive_bringup import dive as bringup
-    from auv_dive_ros import conversions as conv
-    from auv_dive_ros import contract
-    from auv_dive_sim.plant import ActuatorCommand
-
-    from .report import NODE_LABELS
-
     cfg = load_scenario(scenario_file)
     if duration is not None:
         cfg = cfg.replace(duration=float(duration))
     raw = cparams.load_params_file(controller_params_file)
     names = {s.name for s in cparams.schema(raw.get('law', 'robust'))}
-    controller = make_controller({k: v for k, v in raw.items() if k in names})
+    node_values = bringup.controller_node_parameters(cfg, lockstep=True)
+    runtime = ControllerRuntime.from_params({k: v for k, v in raw.items() if k in names},
+                                            RuntimeConfig.from_values(node_values))
     plant = make_plant(cfg)
-    ref_fn = cfg.reference()
     tc = cfg.control_period
     with tempfile.TemporaryDirectory() as tmp:
         node_file = bringup.write_params_file(
-            Path(tmp) / 'controller_node.yaml', contract.CONTROLLER_NODE,
-            bringup.controller_node_parameters(cfg, lockstep=True))
+            Path(tmp) / 'controller_node.yaml', contract.CONTROLLER_NODE, node_values)
         sim_file = bringup.write_params_file(Path(tmp) / 'simulator.yaml',
                                              contract.SIMULATOR_NODE,
                                              bringup.sim_parameters(cfg, lockstep=True))
@@ -75,7 +95,7 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
                             {'scenario': Path(scenario_file).stem,
                              'recorder_node': 'headless'})
     qos = [qos_dict()]
-    labels = NODE_LABELS + tuple(controller.internal_names)
+    labels = runtime.internal_names
     n = int(round(cfg.duration / tc))
     with BagWriter(path, run_config=config) as w:
         c_clock = w.add_topic('/clock', 'rosgraph_msgs/msg/Clock', qos)
@@ -85,8 +105,9 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
         c_int = w.add_topic('/controller/internals', 'std_msgs/msg/Float64MultiArray',
                             [qos_dict(depth=100)])
         c_truth = w.add_topic('/sim/truth', 'std_msgs/msg/Float64MultiArray', qos)
-        for _ in range(n):
-            meas = plant.measure()
+
+        def read_state(meas: Any) -> VehicleState:
+            """Publish the period's state messages; return the state the node reads back."""
             t_ns = round(meas.t * 1e9)
             odom = conv.state_to_odometry(meas.t, meas.eta, meas.nu, meas.z_dot)
             w.write(c_odom, t_ns, serialize_message(odom))
@@ -99,26 +120,21 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
                 [meas.t] + [truth.get(k, float('nan'))
                             for k in ('f_q', 'b', 'b_inv_f_q', 'dfz', 'tau')])))
             f = conv.odometry_to_state_fields(odom)
-            state = VehicleState(f.t, f.eta, f.nu, f.z_dot)
-            ref = ref_fn(f.t)
-            tau = controller.step(state, ref, tc)
+            return VehicleState(f.t, f.eta, f.nu, f.z_dot)
+
+        def observe(meas: Any, state: VehicleState, out: ControlOutput) -> None:
+            t_ns = round(state.t * 1e9)
             w.write(c_cmd, t_ns, serialize_message(
-                conv.pitch_torque_to_wrench(tau, f.t, frame_id)))
-            values = [f.t, ref.z_d, ref.z_d_dot, ref.z_d_ddot, tau, 0.0]
+                conv.pitch_torque_to_wrench(out.tau, state.t, frame_id)))
             w.write(c_int, t_ns, serialize_message(
-                conv.labelled_array(labels, values + controller.internals().tolist())))
-            plant.step(tc, ActuatorCommand(pitch_torque=tau, speed=cfg.u0))
+                conv.labelled_array(labels, out.internals.tolist())))
+
+        _closed_loop(plant, runtime, n, tc, cfg.u0, read_state, observe)
     return n
 
 
 def _fins_cdr(t_ns: int, stern_plane: float, rudder: float, moment: float) -> bytes:
     """CDR of the simulator's ``fins`` JointState (rclpy's serialize_message pads it)."""
-    import numpy as np
-
-    from auv_dive_ros import contract
-
-    from .msgdefs import serialize, typestore
-
     ts = typestore().types
     header = ts['std_msgs/msg/Header'](
         ts['builtin_interfaces/msg/Time'](t_ns // 1_000_000_000, t_ns % 1_000_000_000),

@@ -1,26 +1,24 @@
-"""Controller replay: run a bag's recorded state stream through the controller core offline.
+"""Controller replay: the bag's recorded inputs through the controller runtime, offline.
 
-The ``odom`` stream (simulator or a vehicle's nav filter) is converted with
-``auv_dive_ros.conversions.odometry_to_state_fields`` (the controller node's own
-conversion), stepped through ``auv_dive_control.laws.make_controller`` built from the
-controller parameter files embedded in the bag, and each command is compared with the
-recorded ``cmd/pitch_torque`` stamped with the same state time (lockstep stamps the
-command with the state's ``t_k``). Nothing but the bag is needed.
+The recorded ``odom`` (simulator or a vehicle's nav filter), ``reference/depth`` and
+``sim/truth`` messages go, in recording order, through the event entry of
+:class:`auv_dive_control.runtime.ControllerRuntime` (the controller node's own runtime:
+supervisor, safe state, reference, step schedule), built from the controller parameter
+files embedded in the bag: the law's file overlaid with the node-level file (as bringup
+embeds it: the second ``--params-file`` wins). Nothing but the bag is needed, and there is
+no second copy of the node's logic here.
 
-What the controller node does is mirrored step by step (auv_dive_control.node):
+* Lockstep bags (``lockstep: true``, headless bags): every state is answered as the node
+  answered it; each command is compared with the recorded ``cmd/pitch_torque`` stamped
+  with that state's stamp. A real-node lockstep bag replays exactly.
+* Free-running bags: the node stepped on the states named by its recorded internals rows
+  (``safe`` = 0, ``t`` = the state's time); the replay delivers the states in order and
+  ticks right after each of those, so the runtime steps on the same states (coalescing
+  and the never-re-step rule included) and its torque is compared with the row's
+  ``tau_cmd``.
 
-* parameters: the law's file (``controller_params``) overlaid with the node-level file
-  (``controller_node_params``, as bringup embeds it: the second ``--params-file`` wins);
-* ``dt`` = 1 / ``rate_hz`` of the node file (else the scenario's control period);
-* reference: the node's ``reference.mode``: its sinusoid (``reference.mean``,
-  ``.amplitude``, ``.omega``), or the ``reference/depth`` set-points through the
-  prefilter (started at the first state's depth, stepped by ``dt``); without a node file
-  the embedded scenario's sinusoid;
-* ``tau_achieved``: None, or with ``use_achieved_torque`` the latest ``sim/truth`` ``tau``
-  recorded for an earlier state (lockstep: one period old);
-* safe state: a state that does not convert (NaN, unknown frame) or whose stamp does not
-  increase is answered with zero torque and freezes adaptation until the next good
-  state; a non-finite law output resets the law.
+Receive times are the log times (the staleness they imply never changes a law step), set-
+points and achieved torques apply in recording order.
 """
 from __future__ import annotations
 
@@ -32,6 +30,16 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, NamedTuple
 
 import numpy as np
+import yaml
+
+from auv_dive_control import params as cparams
+from auv_dive_control.errors import ParameterError
+from auv_dive_control.reference import Reference, SinusoidReference
+from auv_dive_control.runtime import RUNTIME_INTERNALS, ControllerRuntime
+from auv_dive_control.runtime_config import RUNTIME_PARAMS, RuntimeConfig
+from auv_dive_control.state import VehicleState
+from auv_dive_ros import conversions as conv
+from auv_dive_sim.scenario import load_scenario
 
 from .errors import MissingTopicsError, ReplayError
 from .reader import Bag, open_bag
@@ -40,6 +48,8 @@ ODOM = 'odom'
 CMD = 'cmd/pitch_torque'
 REFERENCE = 'reference/depth'
 TRUTH = 'sim/truth'
+INTERNALS = 'controller/internals'
+NODE_LABELS = RUNTIME_INTERNALS
 CONTROLLER_NODE = 'auv_dive_controller'
 SIMULATOR_NODE = 'auv_dive_simulator'
 
@@ -56,7 +66,8 @@ class ReplayResult:
     wall_time: float           # s spent stepping the controller
     internals: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     internal_names: tuple[str, ...] = ()
-    dt: float = 0.0            # control period used, s
+    dt: float = 0.0            # nominal control period, s
+    read_time: float = 0.0     # s spent reading and decoding the bag
 
     @property
     def gaps(self) -> int:
@@ -93,9 +104,16 @@ class ReplayResult:
 
     @property
     def speed(self) -> float:
-        """Simulated seconds replayed per wall second."""
+        """Simulated seconds replayed per wall second of the runtime (reading excluded)."""
         span = float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0
         return span / self.wall_time if self.wall_time > 0 else float('inf')
+
+    @property
+    def total_speed(self) -> float:
+        """Simulated seconds replayed per wall second, reading and decoding included."""
+        span = float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0
+        wall = self.wall_time + self.read_time
+        return span / wall if wall > 0 else float('inf')
 
     def summary(self) -> str:
         """Human-readable result."""
@@ -104,15 +122,14 @@ class ReplayResult:
         return (f'controller replay ({self.law}): {self.steps} states, {self.matched} '
                 f'matched commands; max |tau_replay - tau_recorded| = '
                 f'{self.max_abs_diff:.3e} N m at t = {self.t_max_diff:.3f} s '
-                f'(max |tau| {scale:.3g} N m); {self.speed:.0f}x real time'
+                f'(max |tau| {scale:.3g} N m); {self.speed:.0f}x real time '
+                f'({self.total_speed:.0f}x with reading the bag)'
                 + (f'; WARNING: {self.gaps} gap(s) in the state stream (states lost or '
                    'not recorded): commands after a gap cannot match' if self.gaps else ''))
 
 
 def _embedded(bag: Bag, key: str) -> dict[str, Any] | None:
     """Return the node section of an embedded parameter file, flat (None if absent)."""
-    from auv_dive_control import params as cparams
-
     text = bag.run_config.get(key)
     if not text:
         return None
@@ -132,8 +149,6 @@ def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any
     Raises:
         ReplayError: no parameter file embedded and none given, or it does not parse.
     """
-    from auv_dive_control import params as cparams
-
     if path is None:
         raw = _embedded(bag, 'controller_params')
         if raw is None:
@@ -161,8 +176,7 @@ def node_parameters(bag: Bag) -> dict[str, Any]:
     raw = _embedded(bag, 'controller_params') or {}
     node = _embedded(bag, 'controller_node_params')
     if node is not None:
-        from auv_dive_control.node import NODE_PARAMS
-        merged = {p.name: p.default for p in NODE_PARAMS}
+        merged = {p.name: p.default for p in RUNTIME_PARAMS}
         merged.update(raw)
         merged.update(node)
         return merged
@@ -183,9 +197,7 @@ def _load(cparams: Any, file: Path) -> dict[str, Any]:
 
 
 def scenario(bag: Bag) -> Any | None:
-    """Return the embedded scenario config (auv_dive_control ScenarioConfig) or None."""
-    from auv_dive_sim.scenario import load_scenario
-
+    """Return the embedded scenario config (auv_dive_sim ScenarioConfig) or None."""
     text = bag.run_config.get('scenario_file')
     if not text:
         return None
@@ -201,8 +213,6 @@ def scenario(bag: Bag) -> Any | None:
 
 def simulator_parameters(bag: Bag) -> dict[str, Any]:
     """Return the simulator's embedded parameters as a flat dict ({} if not embedded)."""
-    import yaml
-
     text = bag.run_config.get('simulator_params')
     if not text:
         return {}
@@ -225,59 +235,77 @@ def control_period(bag: Bag) -> float | None:
 
 def states(bag: Bag, topic: str = ODOM) -> Iterable[tuple[int, Any]]:
     """Yield (log time ns, VehicleState) of every readable state message, in order."""
-    from auv_dive_control.state import VehicleState
-    from auv_dive_ros.conversions import odometry_to_state_fields
-
     name = bag.require([topic])[topic]
     for raw, msg in bag.decoded([name]):
-        f = odometry_to_state_fields(msg)
+        f = conv.odometry_to_state_fields(msg)
         yield raw.log_time, VehicleState(f.t, f.eta, f.nu, f.z_dot)
 
 
 def recorded_commands(bag: Bag, topic: str = CMD) -> dict[int, float]:
     """Return the recorded pitch torque (N m, FRD) by header stamp (ns)."""
-    from auv_dive_ros.conversions import stamp_to_nanoseconds, wrench_to_pitch_torque
-
     name = bag.require([topic])[topic]
-    return {stamp_to_nanoseconds(m.header.stamp): wrench_to_pitch_torque(m)
+    return {conv.stamp_to_nanoseconds(m.header.stamp): conv.wrench_to_pitch_torque(m)
             for _, m in bag.decoded([name])}
 
 
-class _State(NamedTuple):
-    log_time: int     # ns
-    stamp: int        # header stamp, ns
-    fields: Any       # conversions.StateFields, or None when it does not convert
-    error: str        # why it does not convert ('' if it does)
+class _Event(NamedTuple):
+    kind: int          # 0 state, 1 set-point, 2 achieved torque
+    log_time: int      # ns
+    stamp: int         # header stamp, ns (states)
+    state: Any         # VehicleState, None when it does not convert; value (1, 2)
+    error: str         # why a state does not convert
 
 
-def _read_streams(bag: Bag, state_topic: str, command_topic: str
-                  ) -> tuple[dict[int, float], list[_State]]:
-    """Read states and commands in one pass over the bag (bad states kept, flagged)."""
-    from auv_dive_ros import conversions as conv
-
+def _read_streams(bag: Bag, state_topic: str, command_topic: str, truth: bool,
+                  internals: bool
+                  ) -> tuple[dict[int, float], list[_Event], list[tuple[float, float]]]:
+    """One pass in recording order: commands by stamp, input events, and (``internals``)
+    the stepped internals rows (t, tau_cmd); sim/truth only with ``truth``."""
     names = bag.require([state_topic, command_topic])
+    s_topic, c_topic = names[state_topic], names[command_topic]
+    topics = [s_topic, c_topic]
+    r_topic = bag.resolve(REFERENCE)
+    t_topic = bag.resolve(TRUTH) if truth else None
+    i_topic = bag.resolve(INTERNALS) if internals else None
+    topics += [t for t in (r_topic, t_topic, i_topic) if t is not None]
     cmds: dict[int, float] = {}
-    logged: list[_State] = []
-    for raw, msg in bag.decoded([names[state_topic], names[command_topic]]):
-        ns = conv.stamp_to_nanoseconds(msg.header.stamp)
-        if raw.topic == names[state_topic]:
+    events: list[_Event] = []
+    rows: list[tuple[float, float]] = []
+    for raw, msg in bag.decoded(topics):
+        topic = raw.topic
+        if topic == s_topic:
+            ns = conv.stamp_to_nanoseconds(msg.header.stamp)
             try:
-                logged.append(_State(raw.log_time, ns, conv.odometry_to_state_fields(msg),
-                                     ''))
+                f = conv.odometry_to_state_fields(msg)
+                events.append(_Event(0, raw.log_time, ns,
+                                     VehicleState(f.t, f.eta, f.nu, f.z_dot), ''))
             except conv.ConversionError as exc:
-                logged.append(_State(raw.log_time, ns, None, str(exc)))
-        else:
+                events.append(_Event(0, raw.log_time, ns, None, str(exc)))
+        elif topic == c_topic:
             try:
-                cmds[ns] = conv.wrench_to_pitch_torque(msg)
+                cmds[conv.stamp_to_nanoseconds(msg.header.stamp)] = (
+                    conv.wrench_to_pitch_torque(msg))
             except conv.ConversionError:
                 continue
-    return cmds, logged
+        elif topic == r_topic:
+            events.append(_Event(1, raw.log_time, 0, float(msg.data), ''))
+        elif topic == t_topic:
+            try:
+                tau = conv.labelled_array_to_dict(msg).get('tau')
+            except conv.ConversionError:
+                continue
+            events.append(_Event(2, raw.log_time, 0, tau, ''))
+        elif topic == i_topic:
+            names_ = conv.labelled_array_names(msg)
+            if names_[:len(NODE_LABELS)] == NODE_LABELS and len(msg.data) == len(names_):
+                t, tau, safe = msg.data[0], msg.data[4], msg.data[5]
+                if safe == 0.0:
+                    rows.append((float(t), float(tau)))
+    return cmds, events, rows
 
 
 def achieved_torques(bag: Bag) -> list[tuple[float, float]]:
     """(t, tau) of ``sim/truth`` (label ``tau``, N m) in recording order ([] if absent)."""
-    from auv_dive_ros import conversions as conv
-
     topic = bag.resolve(TRUTH)
     out: list[tuple[float, float]] = []
     if topic is None:
@@ -292,163 +320,124 @@ def achieved_torques(bag: Bag) -> list[tuple[float, float]]:
     return out
 
 
-def reference_function(bag: Bag, kind: str = 'auto') -> Callable[[float], Any]:
-    """Return ``t -> Reference`` for the replay.
+def runtime_config(bag: Bag, reference: str = 'auto', dt: float | None = None
+                   ) -> tuple[RuntimeConfig, Callable[[float], Reference] | None]:
+    """The node's runtime parameters from the bag, and an optional reference override.
 
     Args:
-        kind: 'scenario' (embedded scenario's sinusoid, or the paper's default one),
-            'topic' (reference/depth set-points through the prefilter), 'auto' (what the
-            embedded node file says: its sinusoid or the set-points; without a node file,
-            topic if the bag holds set-points, else scenario).
+        reference: 'auto' (what the embedded node file says; without one: the set-points
+            if the bag holds any, else the embedded scenario's sinusoid), 'scenario' (the
+            embedded scenario's sinusoid, or the paper's), 'topic' (the set-points).
+        dt: nominal control period, s (default: 1/rate_hz of the node file, else the
+            scenario's).
     """
-    from auv_dive_control.reference import SinusoidReference
-
-    if kind not in ('auto', 'scenario', 'topic'):
-        msg = f"reference must be 'auto', 'scenario' or 'topic', got {kind!r}"
+    if reference not in ('auto', 'scenario', 'topic'):
+        msg = f"reference must be 'auto', 'scenario' or 'topic', got {reference!r}"
         raise ReplayError(msg)
-    node = node_parameters(bag)
-    has_topic = bag.resolve(REFERENCE) is not None and bag.topics[
-        bag.resolve(REFERENCE)].count > 0
-    if kind == 'auto' and has_node_parameters(bag):
-        if node['reference.mode'] == 'sinusoid':
-            return SinusoidReference(float(node['reference.mean']),
-                                     float(node['reference.amplitude']),
-                                     float(node['reference.omega']))
-        kind = 'topic'
-    if kind == 'topic' or (kind == 'auto' and has_topic):
-        points: list[tuple[int, float]] = []
-        if has_topic:
-            name = bag.require([REFERENCE])[REFERENCE]
-            points = [(raw.log_time, float(m.data)) for raw, m in bag.decoded([name])
-                      if math.isfinite(float(m.data))]
-        omega = float(node.get('reference.prefilter_omega', 0.1))
-        return TopicReference(points, omega, control_period(bag) or 0.02)
     cfg = scenario(bag)
-    return cfg.reference() if cfg is not None else SinusoidReference()
-
-
-class TopicReference:
-    """Depth set-points (log time ns, m) through the prefilter, as the controller node does.
-
-    The prefilter starts at the first state's depth; a set-point applies from the first
-    state recorded after it (by log time); before any set-point the target is the depth
-    of the first state; every call steps the filter by the control period ``dt``.
-    """
-
-    def __init__(self, points: list[tuple[int, float]], omega: float, dt: float) -> None:
-        self.points = points
-        self.omega = float(omega)
-        self.dt = float(dt)
-        self.filter: Any = None
-        self._i = -1
-        self._hold: float | None = None
-
-    def at(self, t: float, log_time: int, z: float) -> Any:
-        """Return the reference for the state at t (s), logged at ``log_time`` (ns), z (m)."""
-        from auv_dive_control.reference import ReferencePrefilter
-
-        if self.filter is None:
-            self.filter = ReferencePrefilter(self.omega, z)
-        while self._i + 1 < len(self.points) and self.points[self._i + 1][0] <= log_time:
-            self._i += 1
-        if self._hold is None:
-            self._hold = z
-        target = self.points[self._i][1] if self._i >= 0 else self._hold
-        return self.filter.step(target, self.dt)
-
-    def __call__(self, t: float) -> Any:
-        """Return the reference at t (s) without a log time (first set-point's depth)."""
-        return self.at(t, -1, self.points[0][1] if self.points else 0.0)
+    values: dict[str, Any] = {'lockstep': True}
+    if cfg is not None:
+        values.update({'rate_hz': float(cfg.control_rate_hz),
+                       'reference.mean': float(cfg.ref_mean),
+                       'reference.amplitude': float(cfg.ref_amplitude),
+                       'reference.omega': float(cfg.ref_omega)})
+    node = has_node_parameters(bag)
+    if node:
+        values.update(node_parameters(bag))
+    if dt is not None:
+        if not (math.isfinite(dt) and dt > 0):
+            msg = f'control period dt must be > 0 s, got {dt}'
+            raise ReplayError(msg)
+        values['rate_hz'] = 1.0 / dt
+    r_topic = bag.resolve(REFERENCE)
+    has_points = r_topic is not None and bag.topics[r_topic].count > 0
+    if reference == 'topic' or (reference == 'auto' and not node and has_points):
+        values['reference.mode'] = 'topic'
+    override = None
+    if reference == 'scenario':
+        values['reference.mode'] = 'sinusoid'
+        override = cfg.reference() if cfg is not None else SinusoidReference()
+    try:
+        return RuntimeConfig.from_values(values), override
+    except ParameterError as exc:
+        msg = f'controller node parameters from {str(bag.path)!r}: {exc}'
+        raise ReplayError(msg) from exc
 
 
 def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = None,
                       reference: str | Callable[[float], Any] = 'auto',
                       state_topic: str = ODOM, command_topic: str = CMD,
                       dt: float | None = None) -> ReplayResult:
-    """Replay the bag's state stream through the controller and compare the commands.
+    """Replay the bag's recorded inputs through the controller runtime; compare commands.
 
     Args:
         bag: bag path or an opened Bag.
         params_file: controller params YAML to use instead of the embedded ones.
-        reference: 'auto' | 'scenario' | 'topic' (see :func:`reference_function`) or a
-            callable ``t -> Reference``.
+        reference: 'auto' | 'scenario' | 'topic' (see :func:`runtime_config`) or a
+            callable ``t -> Reference`` that replaces the reference.
         state_topic, command_topic: topic names (relative names match any namespace).
-        dt: control period passed to ``step``, s; default the embedded node file's
-            1/rate_hz, else the scenario's, else the median state interval.
+        dt: nominal control period, s (default: the embedded node file's 1/rate_hz).
 
     Raises:
         MissingTopicsError: the bag lacks the state or command topic (named).
         ReplayError: no controller parameters, or they do not validate.
     """
-    from auv_dive_control.laws import make_controller
-    from auv_dive_control.state import VehicleState
-
     bag = bag if isinstance(bag, Bag) else open_bag(bag)
     bag.require([state_topic, command_topic])
     params = controller_params(bag, params_file)
+    config, override = runtime_config(bag, reference if isinstance(reference, str)
+                                      else 'auto', dt)
+    if callable(reference):
+        override = reference
     try:
-        controller = make_controller(params)
+        rt = ControllerRuntime.from_params(params, config, reference=override)
     except Exception as exc:
         msg = f'controller parameters from {str(bag.path)!r}: {exc}'
         raise ReplayError(msg) from exc
-    ref_fn = reference if callable(reference) else reference_function(bag, reference)
-    cmds, logged = _read_streams(bag, state_topic, command_topic)
-    if not any(s.fields is not None for s in logged):
+    t_read = time.perf_counter()
+    cmds, events, rows = _read_streams(bag, state_topic, command_topic,
+                                       config.use_achieved_torque, not config.lockstep)
+    read_time = time.perf_counter() - t_read
+    n_states = sum(e.kind == 0 for e in events)
+    if not any(e.kind == 0 and e.state is not None for e in events):
         raise MissingTopicsError(f'bag {str(bag.path)!r} has no readable {state_topic}',
                                  [state_topic])
-    if dt is None:
-        dt = control_period(bag)
-        if dt is None:
-            good = [s.fields.t for s in logged if s.fields is not None]
-            dt = float(np.median(np.diff(good))) if len(good) > 1 else 0.02
-    if not (math.isfinite(dt) and dt > 0):
-        msg = f'control period dt must be > 0 s, got {dt}'
-        raise ReplayError(msg)
-    if isinstance(ref_fn, TopicReference):
-        ref_fn.dt = dt
-    achieved = (achieved_torques(bag) if node_parameters(bag).get('use_achieved_torque')
-                else [])
-    n = len(logged)
-    t = np.empty(n)
-    tau = np.empty(n)
-    rec = np.full(n, np.nan)
-    names = tuple(controller.internal_names)
-    ints = np.full((n, len(names)), np.nan)
+    names = rt.internal_names
+    t_out: list[float] = []
+    tau_out: list[float] = []
+    rec: list[float] = []
+    ints: list[np.ndarray] = []
+    nan = float('nan')
+    lockstep = config.lockstep
+    step_at = {round(t * 1e9): tau for t, tau in rows}
     start = time.perf_counter()
-    at = ref_fn.at if isinstance(ref_fn, TopicReference) else None
-    last_ns: int | None = None
-    frozen = False
-    i_ach = 0
-    tau_ach: float | None = None
-    for k, s in enumerate(logged):
-        t[k] = s.stamp * 1e-9
-        got = cmds.get(s.stamp)
-        if got is not None:
-            rec[k] = got
-        f = s.fields
-        if f is None or (last_ns is not None and s.stamp <= last_ns):
-            # The node's safe state: zero torque, adaptation frozen (same stamp answered).
-            if not frozen:
-                controller.freeze(True)
-                frozen = True
-            tau[k] = 0.0
+    for e in events:
+        rx = e.log_time * 1e-9
+        if e.kind == 1:
+            rt.on_reference(e.state, rx)
             continue
-        last_ns = s.stamp
-        if frozen:
-            controller.freeze(False)
-            frozen = False
-        while i_ach < len(achieved) and achieved[i_ach][0] < f.t:
-            tau_ach = achieved[i_ach][1]
-            i_ach += 1
-        state = VehicleState(f.t, f.eta, f.nu, f.z_dot, tau_ach)
-        ref = at(f.t, s.log_time, float(f.eta[2])) if at is not None else ref_fn(f.t)
-        tau[k] = controller.step(state, ref, dt)
-        ints[k] = controller.internals()
-        if not (math.isfinite(tau[k]) and np.all(np.isfinite(ints[k]))):
-            controller.reset()
-            controller.freeze(True)
-            frozen = True
-            tau[k] = 0.0
+        if e.kind == 2:
+            rt.on_achieved_torque(e.state)
+            continue
+        cmd = rt.on_state(e.stamp, e.state, rx, None, e.error)
+        if lockstep:
+            t_out.append(e.stamp * 1e-9)
+            tau_out.append(cmd.tau if cmd is not None else nan)
+            rec.append(cmds.get(e.stamp, nan))
+            ints.append(cmd.internals if cmd is not None and cmd.internals is not None
+                        else np.full(len(names), nan))
+            continue
+        recorded = step_at.get(e.stamp)
+        if recorded is None:
+            continue
+        cmd = rt.on_tick(rx, e.stamp)
+        t_out.append(e.stamp * 1e-9)
+        tau_out.append(cmd.tau if cmd is not None and cmd.stepped else nan)
+        rec.append(recorded)
+        ints.append(cmd.internals if cmd is not None and cmd.internals is not None
+                    else np.full(len(names), nan))
     wall = time.perf_counter() - start
-    return ReplayResult(str(params.get('law', 'robust')), t, tau, rec, n, wall, ints, names,
-                        float(dt))
+    return ReplayResult(str(params.get('law', 'robust')), np.array(t_out), np.array(tau_out),
+                        np.array(rec), n_states, wall,
+                        np.array(ints) if ints else np.zeros((0, len(names))), names,
+                        config.period, read_time)

@@ -11,7 +11,7 @@ from auv_dive_bag.errors import MissingTopicsError, ReplayError
 from auv_dive_bag.headless import record_headless
 from auv_dive_bag.replay import replay_controller
 
-from .real_bags import node_lockstep_bag  # noqa: F401  (module fixture)
+from .real_bags import node_lockstep_bag, node_realtime_bag  # noqa: F401  (module fixtures)
 
 
 @pytest.fixture(scope='module')
@@ -59,7 +59,20 @@ def test_replay_reproduces_real_controller_node(node_lockstep_bag: Path) -> None
     assert res.steps == res.matched == n
     np.testing.assert_allclose(res.t, np.arange(n) * 0.02, rtol=0, atol=1e-12)
     assert np.max(np.abs(res.tau_recorded)) > 1.0
-    assert res.max_abs_diff <= 1e-12, res.summary()
+    assert res.max_abs_diff == 0.0, res.summary()      # the node's own runtime: bit-identical
+    assert res.speed > 100.0, res.summary()
+
+
+@pytest.mark.ros
+def test_replay_of_free_running_node_bag_steps_where_the_node_stepped(
+        node_realtime_bag: Path) -> None:  # noqa: F811
+    # The free-running node stepped on the states its internals name (t, safe = 0), once
+    # each; the replay ticks after exactly those and reproduces each step's torque.
+    res = replay_controller(node_realtime_bag)
+    assert res.matched > 0.9 * 12 * 50, res.summary()
+    assert len(np.unique(res.t)) == len(res.t)           # never a state stepped twice
+    assert np.max(np.abs(res.tau_recorded)) > 1.0
+    assert res.max_abs_diff == 0.0, res.summary()
 
 
 @pytest.mark.ros
