@@ -51,7 +51,7 @@ Observer = Callable[[Any, VehicleState, ControlOutput], None]
 
 def _closed_loop(plant: Any, runtime: ControllerRuntime, n: int, tc: float, u0: float,
                  read_state: Callable[[Any], VehicleState], observe: Observer) -> None:
-    """n control periods: measure, state, ``runtime.control``, observe, hold for ``tc``."""
+    """Run n control periods: measure, state, ``runtime.control``, observe, hold ``tc``."""
     for _ in range(n):
         meas = plant.measure()
         state = read_state(meas)

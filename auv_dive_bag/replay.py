@@ -136,7 +136,7 @@ def _embedded(bag: Bag, key: str) -> dict[str, Any] | None:
     with tempfile.TemporaryDirectory() as tmp:
         file = Path(tmp) / f'{key}.yaml'
         file.write_text(text, encoding='utf8')
-        return _load(cparams, file)
+        return _load(file)
 
 
 def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any]:
@@ -157,7 +157,7 @@ def controller_params(bag: Bag, path: str | Path | None = None) -> dict[str, Any
             raise ReplayError(msg)
         raw.update(_embedded(bag, 'controller_node_params') or {})
     else:
-        raw = _load(cparams, Path(path))
+        raw = _load(Path(path))
     law = raw.get('law', 'robust')
     try:
         names = {s.name for s in cparams.schema(law)}
@@ -188,7 +188,7 @@ def has_node_parameters(bag: Bag) -> bool:
     return bool(bag.run_config.get('controller_node_params'))
 
 
-def _load(cparams: Any, file: Path) -> dict[str, Any]:
+def _load(file: Path) -> dict[str, Any]:
     try:
         return cparams.load_params_file(file, CONTROLLER_NODE)
     except Exception as exc:
@@ -259,8 +259,12 @@ class _Event(NamedTuple):
 def _read_streams(bag: Bag, state_topic: str, command_topic: str, truth: bool,
                   internals: bool
                   ) -> tuple[dict[int, float], list[_Event], list[tuple[float, float]]]:
-    """One pass in recording order: commands by stamp, input events, and (``internals``)
-    the stepped internals rows (t, tau_cmd); sim/truth only with ``truth``."""
+    """
+    Read the bag in one pass, in recording order.
+
+    Returns the commands by stamp, the input events and (``internals``) the stepped
+    internals rows (t, tau_cmd); sim/truth only with ``truth``.
+    """
     names = bag.require([state_topic, command_topic])
     s_topic, c_topic = names[state_topic], names[command_topic]
     topics = [s_topic, c_topic]
@@ -322,7 +326,7 @@ def achieved_torques(bag: Bag) -> list[tuple[float, float]]:
 
 def runtime_config(bag: Bag, reference: str = 'auto', dt: float | None = None
                    ) -> tuple[RuntimeConfig, Callable[[float], Reference] | None]:
-    """The node's runtime parameters from the bag, and an optional reference override.
+    """Return the node's runtime parameters from the bag and an optional reference override.
 
     Args:
         reference: 'auto' (what the embedded node file says; without one: the set-points

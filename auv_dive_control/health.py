@@ -1,6 +1,7 @@
 """
-Controller health: one status (level, reason, stable message, key/values) from the runtime's
-facts, and a log throttle (pure; times are the caller's monotonic seconds).
+Controller health: one status (level, reason, stable message, key/values), a log throttle.
+
+Pure; times are the caller's monotonic seconds.
 
 Reasons, most severe first (the first that applies is reported):
 
@@ -103,9 +104,11 @@ def evaluate(f: HealthFacts, now: float, period: float, state_timeout: float,
 
 class DiagnosticsGate:
     """
-    When to publish diagnostics: at once on a change, at most one change per
-    ``min_interval`` (a flapping status cannot flood; the latest is published when the
-    interval ends), and a heartbeat every ``heartbeat`` seconds.
+    Decide when to publish diagnostics.
+
+    At once on a change, at most one change per ``min_interval`` (a flapping status cannot
+    flood; the latest is published when the interval ends), and a heartbeat every
+    ``heartbeat`` seconds.
     """
 
     def __init__(self, min_interval: float = 0.2, heartbeat: float = 1.0) -> None:

@@ -34,15 +34,16 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Any
+from typing import Any, Mapping
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -69,6 +70,10 @@ _NS = 1_000_000_000
 _LEVEL = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 _FREE_RUNNING_DEPTH = 5       # odom reader queue when free-running: the latest wins
 _WATCHDOG = 0.05              # s (steady): staleness, no-clock and deferred diagnostics
+# rclpy's constructors are untyped: called through Any so mypy's strict checks pass.
+_Future: Any = Future
+_QoSProfile: Any = QoSProfile
+_Clock: Any = Clock
 
 # Node-level parameters that are not the runtime's (those come from RUNTIME_PARAMS).
 _SHELL_PARAMS = (
@@ -100,7 +105,7 @@ def _stamp(ns: int) -> Time:
 
 
 def _sequence(info: Any) -> int | None:
-    """The writer's publication sequence number from an rclpy MessageInfo dict (or None)."""
+    """Return the writer's publication sequence number from a MessageInfo dict (or None)."""
     try:
         seq = info['publication_sequence_number']
     except (KeyError, TypeError):
@@ -117,7 +122,7 @@ class _ControllerShell:
     def _setup(self) -> None:
         node: Any = self
         self.exit_code = 0
-        self.done = Future()
+        self.done = _Future()
         self.runtime = None
         self._tick_timer: Any = None
         self._tick_gen = 0
@@ -161,7 +166,8 @@ class _ControllerShell:
 
         One call site per severity: rclpy refuses one site logging at two severities.
         """
-        logger = self.get_logger()   # type: ignore[attr-defined]
+        node: Any = self
+        logger = node.get_logger()
         if level == 'error':
             logger.error(text)
         elif level == 'warn':
@@ -172,7 +178,7 @@ class _ControllerShell:
             logger.debug(text)
 
     def _create_io(self, lifecycle: bool) -> None:
-        """Publishers, waits, subscriptions and timers (in that order)."""
+        """Create publishers, wait for subscribers, then subscriptions and timers."""
         node: Any = self
         p = self.node_params
         make_pub = node.create_lifecycle_publisher if lifecycle else node.create_publisher
@@ -182,12 +188,12 @@ class _ControllerShell:
         self._diag_pub = node.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                                contract.QOS_DIAGNOSTICS)
         self._shell_pubs = {contract.CMD_PITCH_TORQUE: self._cmd_pub,
-                      contract.CONTROLLER_INTERNALS: self._int_pub,
-                      contract.DIAGNOSTICS.lstrip('/'): self._diag_pub}
+                            contract.CONTROLLER_INTERNALS: self._int_pub,
+                            contract.DIAGNOSTICS.lstrip('/'): self._diag_pub}
         self._wait_for(parse_wait_spec(p['wait_for_subscribers']), p['start_timeout'])
         base = (contract.QOS_STATE if p['state_reliability'] == 'reliable'
                 else contract.QOS_STATE_BEST_EFFORT)
-        qos = base if self._config.lockstep else QoSProfile(
+        qos = base if self._config.lockstep else _QoSProfile(
             history=base.history, depth=_FREE_RUNNING_DEPTH, reliability=base.reliability,
             durability=base.durability)
         self._shell_subs = [
@@ -198,7 +204,7 @@ class _ControllerShell:
                                      contract.QOS_REFERENCE)]
         self._set_truth_subscription(self._config.use_achieved_torque)
         self._set_tick_timer()
-        steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        steady = _Clock(clock_type=ClockType.STEADY_TIME)
         self._shell_timers = [node.create_timer(_WATCHDOG, self._on_watchdog, clock=steady)]
         node.get_logger().info(
             f'law {self.law}, {"lockstep" if self._config.lockstep else "timer"} at '
@@ -279,7 +285,7 @@ class _ControllerShell:
             if new.use_achieved_torque != old.use_achieved_torque:
                 self._set_truth_subscription(new.use_achieved_torque)
 
-    def _law_values(self, values: dict[str, Any]) -> dict[str, Any]:
+    def _law_values(self, values: Mapping[str, Any]) -> dict[str, Any]:
         out = {'law': self.law}
         out.update(values)
         return out
@@ -414,7 +420,8 @@ class LifecycleControllerNode(_ControllerShell, LifecycleNode):
             self.runtime.deactivate(0)
             self._create_io(lifecycle=True)
         except (StartupError, ParameterError, ValueError) as exc:
-            self.get_logger().error(f'configure failed: {exc}')
+            node: Any = self
+            node.get_logger().error(f'configure failed: {exc}')
             self.runtime = None
             return TransitionCallbackReturn.FAILURE
         self._diagnostics(time.monotonic(), force=True)
@@ -445,7 +452,7 @@ class LifecycleControllerNode(_ControllerShell, LifecycleNode):
         ret = super().on_shutdown(state)
         # End the process once the transition's response is out (a one-shot timer,
         # guarded: the EventsExecutor may run a destroyed timer's queued callback).
-        steady = rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME)
+        steady = _Clock(clock_type=ClockType.STEADY_TIME)
         self._exit_timer = self.create_timer(0.2, self._exit, clock=steady)
         return ret
 
@@ -453,8 +460,9 @@ class LifecycleControllerNode(_ControllerShell, LifecycleNode):
         if self._exit_timer is not None:
             self.destroy_timer(self._exit_timer)
             self._exit_timer = None
-        if not self.done.done():
-            self.done.set_result(0)
+        done: Any = self.done
+        if not done.done():
+            done.set_result(0)
 
     def _disengage(self) -> None:
         rt = self.runtime
@@ -470,7 +478,7 @@ class LifecycleControllerNode(_ControllerShell, LifecycleNode):
 
 
 def _executor(node: Any) -> Any:
-    """The executor for the node's mode (see :func:`main`)."""
+    """Return the executor for the node's mode (see :func:`main`)."""
     if node.lockstep:
         return EventsExecutor(context=node.context)
     return SingleThreadedExecutor(context=node.context)

@@ -1,5 +1,7 @@
-"""Depth references: the paper's sinusoid (4.2), a set-point prefilter, and the source
-that switches between them for the controller runtime."""
+"""Depth references: the paper's sinusoid (4.2), a set-point prefilter, the runtime's source.
+
+:class:`ReferenceSource` switches between them for the controller runtime.
+"""
 from __future__ import annotations
 
 import math
@@ -124,8 +126,7 @@ class ReferencePrefilter:
 
 class ReferenceSource:
     """
-    The controller's reference: the sinusoid (4.2), set-points through the prefilter, or a
-    function of time.
+    The controller's reference: sinusoid (4.2), set-points through the prefilter, or f(t).
 
     ``mode`` ``'sinusoid'``: ``z_d(t)`` of :class:`SinusoidReference` at the state's time.
     ``'topic'``: the latest set-point (:meth:`set_setpoint`) through a

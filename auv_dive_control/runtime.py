@@ -73,9 +73,12 @@ LogFn = Callable[[str, str], None]
 
 
 class ControlOutput(NamedTuple):
-    """Result of :meth:`ControllerRuntime.control`: torque (N m, FRD, + nose up), the
-    reference used, the internals row (:attr:`ControllerRuntime.internal_names`) and
-    whether the output is the safe state."""
+    """
+    Result of :meth:`ControllerRuntime.control`.
+
+    The torque (N m, FRD, + nose up), the reference used, the internals row
+    (:attr:`ControllerRuntime.internal_names`) and whether the output is the safe state.
+    """
 
     tau: float
     ref: Reference
@@ -332,8 +335,12 @@ class ControllerRuntime:
 
     # -- lifecycle --------------------------------------------------------------------
     def activate(self) -> None:
-        """Engage: the reference restarts at the current depth; the law per
-        ``estimates_on_activate`` (reset, or keep: its filters tracked while inactive)."""
+        """
+        Engage (lifecycle activate).
+
+        The reference restarts at the current depth; the law per ``estimates_on_activate``
+        (reset, or keep: its filters tracked the state while inactive).
+        """
         if self.active:
             return
         self.facts.active = True
@@ -490,8 +497,12 @@ class ControllerRuntime:
                   f'{self.config.estimates_on_restart}')
 
     def _restart_law(self, policy: str) -> None:
-        """New episode for the law: 'reset' everything, or 'keep' the estimates (a law's
-        optional ``restart()`` re-initialises its filters; without it they continue)."""
+        """
+        Start a new episode for the law.
+
+        'reset' restarts everything; 'keep' keeps the estimates (a law's optional
+        ``restart()`` re-initialises its filters; without it they continue).
+        """
         if policy == 'reset':
             self.law.reset()
         else:
@@ -620,4 +631,3 @@ class ControllerRuntime:
         row[:6] = (t, ref.z_d, ref.z_d_dot, ref.z_d_ddot, tau, 1.0 if safe else 0.0)
         row[6:] = self.law.internals()
         return row
-

@@ -228,7 +228,7 @@ class StateSupervisor:
 
     @property
     def source(self) -> Hashable | None:
-        """Id of the current source (None if unknown)."""
+        """Return the current source id (None if unknown)."""
         return self._primary
 
     def check(self, stamp_ns: int, state: VehicleState | None, receive_time: float,

@@ -49,3 +49,24 @@ def test_prefilter_state_round_trip_and_bad_input() -> None:
         ReferencePrefilter(omega=-1.0)
     with pytest.raises(ValueError, match='finite'):
         f.step(float('nan'), 0.1)
+
+
+def test_reference_source_switches_bumplessly_and_keeps_the_setpoint() -> None:
+    from auv_dive_control.reference import ReferenceSource
+    src = ReferenceSource('topic', prefilter_omega=0.5)
+    assert src.at(0.02, 10.0, 0.02) == pytest.approx((10.0, 0.0, 0.0), abs=1e-12)
+    src.set_setpoint(14.0)
+    for k in range(200):
+        r = src.at(0.02 * k, 10.0, 0.02)
+    assert r.z_d > 11.0
+    src.set_mode('sinusoid')
+    assert src.at(5.0, 10.0, 0.02) == SinusoidReference()(5.0)
+    src.set_mode('topic')                      # back: from the current depth, not 12+ m
+    r = src.at(5.02, 11.0, 0.02)
+    assert r.z_d == pytest.approx(11.0, abs=1e-4) and src.setpoint == 14.0
+    src.set_prefilter_omega(0.2)               # keeps the filter state
+    assert src.at(5.04, 11.0, 0.02).z_d == pytest.approx(r.z_d, abs=1e-4)
+    with pytest.raises(ValueError, match='finite'):
+        src.set_setpoint(math.nan)
+    with pytest.raises(ParameterError, match='reference.mode'):
+        src.set_mode('wave')
