@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 import time
@@ -636,3 +637,26 @@ def test_best_effort_navigation_source(config_dir: Path, tmp_path: Path,
                     assert not any(cv.wrench_to_pitch_torque(m) != 0.0 for _, m in cmds)
             finally:
                 assert proc.stop() == 0, proc.output()
+
+
+def test_doc_parameter_table_matches_the_declared_parameters() -> None:
+    from auv_dive_control.node import NODE_PARAMS
+    doc = (Path(__file__).resolve().parents[2] / 'doc' / 'nodes.md').read_text()
+    section = doc[doc.index('### Controller node'):doc.index('### Lockstep')]
+    rows = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in re.split(r'(?<!\\)\|', line.strip().strip('|'))]
+        if len(cells) == 6 and cells[0].startswith('`'):
+            rows[cells[0].strip('`')] = cells
+    for p in NODE_PARAMS:
+        assert p.name in rows, p.name
+        _, unit, _, default, mode, _ = rows[p.name]
+        assert mode == ('read-only' if p.read_only else 'live'), p.name
+        if p.type is float:
+            assert float(default) == p.default, p.name
+        elif p.type is bool:
+            assert default == ('true' if p.default else 'false'), p.name
+        elif p.type is str:
+            assert default == f'`{p.default}`', p.name
+        assert unit == (p.unit or '-'), p.name
+    assert set(rows) == {p.name for p in NODE_PARAMS} | {'law'}
