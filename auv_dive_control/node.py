@@ -69,7 +69,7 @@ __all__ = ['ControllerNode', 'LifecycleControllerNode', 'NODE_PARAMS', 'main',
 _NS = 1_000_000_000
 _LEVEL = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
 _FREE_RUNNING_DEPTH = 5       # odom reader queue when free-running: the latest wins
-_WATCHDOG = 0.05              # s (steady): staleness, no-clock and deferred diagnostics
+_WATCHDOG = 0.1               # s (steady): staleness, no-clock and deferred diagnostics
 # rclpy's constructors are untyped: called through Any so mypy's strict checks pass.
 _Future: Any = Future
 _QoSProfile: Any = QoSProfile
