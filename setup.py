@@ -31,6 +31,7 @@ setup(
         'console_scripts': [
             'simulator = auv_dive_sim.node:main',
             'controller = auv_dive_control.node:main',
+            'controller_lifecycle = auv_dive_control.node:main_lifecycle',
             'headless = auv_dive_sim.scenario_cli:main',
             'dive = auv_dive_bringup.dive:main',
             'recorder = auv_dive_bag.recorder:main',

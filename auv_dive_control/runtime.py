@@ -182,6 +182,24 @@ class ControllerRuntime:
             config = RuntimeConfig.from_values(config)
         return cls(make_controller(law_params), config, reference=reference, log=log)
 
+    @classmethod
+    def headless(cls, law: Controller | ControllerParams | Mapping[str, Any], rate_hz: float,
+                 reference: Callable[[float], Reference] | None = None,
+                 use_achieved_torque: bool = True,
+                 config: RuntimeConfig | None = None) -> ControllerRuntime:
+        """Return a runtime for a headless closed loop (``control(state)`` per period).
+
+        ``law`` is a built law or its parameters; ``reference`` a ``t -> Reference``
+        (default the configured sinusoid); the measured ``tau_achieved`` of each state
+        reaches the law (as the old scenario runner passed it). The result of
+        ``control`` equals stepping the bare law with ``dt = 1/rate_hz`` on a clean stream.
+        """
+        built = make_controller(law) if isinstance(law, (ControllerParams, Mapping)) else law
+        base = config or RuntimeConfig()
+        cfg = RuntimeConfig.from_values({'rate_hz': float(rate_hz), 'lockstep': True,
+                                         'use_achieved_torque': use_achieved_torque}, base)
+        return cls(built, cfg, reference=reference)
+
     # -- properties -------------------------------------------------------------------
     @property
     def internal_names(self) -> tuple[str, ...]:

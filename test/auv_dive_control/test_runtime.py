@@ -100,6 +100,25 @@ def test_control_equals_the_bare_law_bit_for_bit() -> None:
         np.testing.assert_array_equal(out.internals[:6], [s.t, *ref(s.t), expected, 0.0])
 
 
+def test_headless_closed_loop_equals_the_bare_law_loop() -> None:
+    from auv_dive_sim.plant import ActuatorCommand
+    from auv_dive_sim.scenario import load_scenario, make_plant, measurement_to_state
+    cfg = load_scenario(CONFIG / 'scenario_paper.yaml').replace(duration=20.0)
+    raw = cparams.load_params_file(CONFIG / 'controller_robust.yaml')
+    law, ref, tc = make_controller(raw), cfg.reference(), cfg.control_period
+    rt = ControllerRuntime.headless(raw, cfg.control_rate_hz, reference=cfg.reference())
+    plants = make_plant(cfg), make_plant(cfg)
+    for _ in range(int(round(cfg.duration / tc))):
+        s_bare = measurement_to_state(plants[0].measure())
+        s_rt = measurement_to_state(plants[1].measure())
+        tau = law.step(s_bare, ref(s_bare.t), tc)
+        out = rt.control(s_rt)
+        assert out.tau == tau and not out.safe
+        for p, u in zip(plants, (tau, out.tau)):
+            p.step(tc, ActuatorCommand(pitch_torque=u, speed=cfg.u0))
+    assert rt.steps == 1000 and max(abs(v) for v in (out.tau, tau)) > 0.0
+
+
 def test_free_running_steps_once_per_new_state_never_on_a_bare_tick() -> None:
     law = FakeLaw()
     rt = runtime(lockstep=False, law=law)
