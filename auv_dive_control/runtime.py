@@ -11,6 +11,7 @@ Entries
 -------
 Headless (closed loop, replay of a lockstep run, headless bag writer)::
 
+    runtime = ControllerRuntime.headless(law_params, rate_hz, reference=cfg.reference())
     out = runtime.control(state)       # one new state -> the law steps exactly once
     out.tau, out.ref, out.internals, out.safe
 

@@ -263,6 +263,28 @@ def test_lockstep_every_stamp_and_plausibility_case(config_dir: Path, tmp_path: 
     assert 'Traceback' not in out
 
 
+def test_lockstep_stale_stream_is_an_error_and_recovers(config_dir: Path, tmp_path: Path,
+                                                        ros_env: dict) -> None:
+    # Lockstep runs on the EventsExecutor: its steady watchdog timer must still run.
+    extra = _params_file(tmp_path, '    lockstep: true\n    state_timeout: 0.3\n')
+    with Probe() as probe:
+        proc = _start(config_dir, tmp_path, ros_env, extra)
+        g = Lockstep(probe, proc)
+        try:
+            g.ready()
+            t = 1.0
+            for _ in range(3):
+                t += 0.02
+                assert g.send(_state(t)) != 0.0
+            lv, text, values = _wait_diag(probe, lambda lv, m, v: 'state stale' in m)
+            assert lv == ERROR and 'no accepted state' in values['fault']
+            t += 0.02
+            assert g.send(_state(t)) != 0.0
+            _wait_diag(probe, lambda lv, m, v: lv == OK)
+        finally:
+            assert proc.stop() == 0, proc.output()
+
+
 def test_lockstep_second_publisher_ignored_and_reported(config_dir: Path, tmp_path: Path,
                                                         ros_env: dict) -> None:
     extra = _params_file(tmp_path, '    lockstep: true\n    state_timeout: 30.0\n')
