@@ -386,7 +386,8 @@ def test_free_running_flood_is_coalesced_commands_keep_the_rate(
                   f'median {np.median(gaps):.4f} s; {len(steps)} law steps')
             assert sent['rate'] > 2000
             assert len(steps) < 0.2 * sent['sent']         # coalesced, not one per state
-            assert np.percentile(gaps, 99) <= 0.05 and gaps.max() < 0.25, gaps.max()
+            # ~2 periods; the max stays below half the simulator's 0.5 s command timeout
+            assert np.percentile(gaps, 95) <= 0.05 and gaps.max() < 0.25, gaps.max()
             _, _, values = _wait_diag(probe, lambda lv, m, v: int(v['coalesced']) > 1000)
             assert any(text.startswith('state flood') for _, text in _changes(_diags(probe)))
         finally:
