@@ -18,16 +18,17 @@ controller node's and simulator's parameter files (built as ``bringup`` builds t
 are embedded too, so replay and report read the bag exactly as a bringup bag. Used by
 tests and benchmarks, and to make a bag of a headless run.
 
-The per-period loop is :func:`_closed_loop` with an observer that writes the messages;
-it is the shape of ``auv_dive_sim.closed_loop`` (plant -> state -> ``control(state)`` ->
-plant), which replaces it once that lands.
+The per-period loop is the one closed loop, ``auv_dive_sim.closed_loop.run_closed_loop``
+(plant -> state -> ``control(state)`` -> plant), with ``read_state`` as its ``to_state``
+and an observer that writes the command and internals messages.
 """
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from rclpy.serialization import serialize_message
@@ -35,29 +36,16 @@ from rosgraph_msgs.msg import Clock
 
 from auv_dive_bringup import dive as bringup
 from auv_dive_control import params as cparams
-from auv_dive_control.runtime import ControllerRuntime, ControlOutput
+from auv_dive_control.runtime import ControllerRuntime
 from auv_dive_control.runtime_config import RuntimeConfig
 from auv_dive_control.state import VehicleState
 from auv_dive_ros import contract
 from auv_dive_ros import conversions as conv
-from auv_dive_sim.plant import ActuatorCommand
+from auv_dive_sim.closed_loop import Period, run_closed_loop
 from auv_dive_sim.scenario import load_scenario, make_plant
 
 from .msgdefs import serialize, typestore
 from .writer import BagWriter, qos_dict, run_config
-
-Observer = Callable[[Any, VehicleState, ControlOutput], None]
-
-
-def _closed_loop(plant: Any, runtime: ControllerRuntime, n: int, tc: float, u0: float,
-                 read_state: Callable[[Any], VehicleState], observe: Observer) -> None:
-    """Run n control periods: measure, state, ``runtime.control``, observe, hold ``tc``."""
-    for _ in range(n):
-        meas = plant.measure()
-        state = read_state(meas)
-        out = runtime.control(state)
-        observe(meas, state, out)
-        plant.step(tc, ActuatorCommand(pitch_torque=out.tau, speed=u0))
 
 
 def record_headless(path: str | os.PathLike[str], controller_params_file: str | Path,
@@ -122,14 +110,17 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
             f = conv.odometry_to_state_fields(odom)
             return VehicleState(f.t, f.eta, f.nu, f.z_dot)
 
-        def observe(meas: Any, state: VehicleState, out: ControlOutput) -> None:
+        def observe(period: Period) -> None:
+            state, out = period.state, period.output
             t_ns = round(state.t * 1e9)
             w.write(c_cmd, t_ns, serialize_message(
                 conv.pitch_torque_to_wrench(out.tau, state.t, frame_id)))
             w.write(c_int, t_ns, serialize_message(
                 conv.labelled_array(labels, out.internals.tolist())))
 
-        _closed_loop(plant, runtime, n, tc, cfg.u0, read_state, observe)
+        # no stop on |e_z| (a bag of a diverging run is wanted too); truth: read_state's
+        run_closed_loop(plant, runtime, n, tc, cfg.u0, math.inf, to_state=read_state,
+                        truth=False, observer=observe)
     return n
 
 

@@ -3,8 +3,10 @@ The real run function: one drawn REMUS 100 plant, one controller, the headless s
 
 ``run(task)`` applies the draw to the nominal vehicle parameters and to the scenario
 (and through it to the simulator's ``SimConfig``), closes the loop with
-`auv_dive_sim.scenario.run_scenario` (the one closed loop of `auv_dive_sim.closed_loop`)
-and returns the campaign metrics:
+`auv_dive_sim.scenario.run_scenario` (the one closed loop of `auv_dive_sim.closed_loop`;
+the law stepped bare through `auv_dive_sim.closed_loop.LawController`, as the batched
+path steps it: campaigns compare laws, and the runtime's supervisor would make a
+diverging single run differ from its batched twin) and returns the campaign metrics:
 
 - ``rms_depth_error_m``, ``max_depth_error_m``: RMS and max |z - z_d| after the
   scenario's transient, m;
@@ -41,6 +43,7 @@ import numpy as np
 from auv_dive_control.laws import make_controller
 from auv_dive_control.metrics import compute_metrics
 from auv_dive_control.params import load_params_file, validate
+from auv_dive_sim.closed_loop import LawController
 from auv_dive_sim.plant import SimConfig
 from auv_dive_sim.remus100 import REMUS100
 from auv_dive_sim.scenario import ScenarioConfig, load_scenario, make_plant, run_scenario
@@ -186,5 +189,7 @@ def run(task: Any, *, skip_truth: bool = True) -> RunOutcome:
     it, and it costs a model evaluation per control step).
     """
     controller, cfg, vehicle = prepare(task)
-    log = run_scenario(controller, cfg, plant=make_plant(cfg, vehicle), truth=not skip_truth)
+    # the bare law (no supervisor), as the batch path steps it: both paths give one result
+    law = LawController(controller, cfg.reference(), cfg.control_period)
+    log = run_scenario(law, cfg, plant=make_plant(cfg, vehicle), truth=not skip_truth)
     return RunOutcome(*metrics_of(log, cfg))

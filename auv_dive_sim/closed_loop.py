@@ -17,14 +17,14 @@ functions (``auv_dive_campaign.closed_loop`` / ``batched``) and the headless bag
 
 Controllers
 -----------
-One vehicle: any object with ``internal_names`` and ``control(state: VehicleState) ->
-output`` where ``output`` has ``tau`` (N m), ``ref`` (:class:`Reference`), ``internals``
-(array aligned with ``internal_names``) and ``safe`` -- the interface of
-``auv_dive_control.runtime.ControllerRuntime``. Until that runtime lands,
-:class:`LawRuntime` is a minimal stand-in around a law of
-``auv_dive_control.laws.make_controller`` and a reference. A batch: :class:`LawBatch`
+One vehicle: the controller runtime, ``auv_dive_control.runtime.ControllerRuntime``
+(``ControllerRuntime.headless(law, rate_hz, reference=...)``), or any object with
+``internal_names`` and ``control(state: VehicleState) -> output`` where ``output`` has
+``tau`` (N m), ``ref`` (:class:`Reference`), ``internals`` (array aligned with
+``internal_names``) and ``safe``; :class:`LawController` is a bare law behind that
+interface (no supervisor: the campaigns' one-at-a-time runs). A batch: :class:`LawBatch`
 (batch laws of ``make_batch_controller(params, n)``, one per group of vehicles sharing a
-controller file, plus the shared reference).
+controller file, plus the shared reference; no supervisor).
 
 Observer hook
 -------------
@@ -52,29 +52,30 @@ import numpy as np
 
 from auv_dive_control.reference import Reference
 from auv_dive_control.runlog import COLUMNS, RunLog
+from auv_dive_control.runtime import RUNTIME_INTERNALS, ControlOutput
 from auv_dive_control.state import VehicleState
 from auv_dive_sim.frames import body_velocity_over_ground
 from auv_dive_sim.plant import ActuatorCommand, Measurement, Plant
 
-__all__ = ['BatchState', 'ControlOutput', 'LawBatch', 'LawRuntime', 'Period',
-           'RUNTIME_PREFIX', 'measurement_to_state', 'measured_state', 'run_closed_loop',
+__all__ = ['BatchOutput', 'BatchState', 'LawBatch', 'LawController', 'Period', 'RUNTIME_PREFIX',
+           'measurement_to_state', 'measured_state', 'run_closed_loop',
            'run_closed_loop_batch', 'state_function']
 
 #: the controller runtime's internals start with these (then the law's own)
-RUNTIME_PREFIX: tuple[str, ...] = ('t', 'z_d', 'z_d_dot', 'z_d_ddot', 'tau_cmd', 'safe')
+RUNTIME_PREFIX: tuple[str, ...] = RUNTIME_INTERNALS
 #: run-log columns taken from the controller's internals
 _FROM_INTERNALS = ('theta_d', 'q_d', 'e_theta', 'e_q', 'saturated')
 #: run-log columns that are the same for every vehicle of a batch
 _SHARED = ('t', 'z_d', 'z_d_dot')
 
 
-class ControlOutput(NamedTuple):
+class BatchOutput(NamedTuple):
     """
-    What a controller returns for one state (the runtime's ``ControlOutput`` fields).
+    What :class:`LawBatch` returns for one batch state (the runtime's output fields).
 
-    ``tau`` pitch torque command (N m; (n,) for a batch), ``ref`` the reference used,
-    ``internals`` aligned with the controller's ``internal_names`` (a batch: a
-    :class:`LawBatch`, read by name), ``safe`` whether the safe command was given.
+    ``tau`` pitch torque commands (n,) N m, ``ref`` the shared reference, ``internals`` the
+    :class:`LawBatch` itself (read by name with :meth:`LawBatch.internal_into`), ``safe``
+    (n,) bools (always False: the batch laws have no supervisor).
     """
 
     tau: Any
@@ -152,14 +153,16 @@ def state_function(plant: Plant) -> Callable[[Measurement], Any]:
     return measurement_to_state if plant.model.nu_lacks_exogenous_heave else measured_state
 
 
-class LawRuntime:
+class LawController:
     """
-    STAND-IN for ``auv_dive_control.runtime.ControllerRuntime`` (replace it when it lands).
+    A bare law behind ``control(state)``: no supervisor, no safe state (as :class:`LawBatch`).
 
-    A law of ``auv_dive_control.laws.make_controller`` plus a reference ``t -> Reference``
-    behind ``control(state) -> ControlOutput``: the law steps exactly once per call with
-    the control period, internals are :data:`RUNTIME_PREFIX` then the law's own; no state
-    validation, no supervisor (``safe`` is always False).
+    A law of ``auv_dive_control.laws.make_controller`` plus a reference ``t -> Reference``:
+    the law steps exactly once per call with the control period; internals are
+    :data:`RUNTIME_PREFIX` then the law's (the runtime's layout). The campaigns use it for
+    their one-at-a-time runs so that those equal the batch path, which has no supervisor
+    (the runtime's safe state would change a diverging run); everything else runs the
+    controller runtime.
     """
 
     def __init__(self, law: Any, reference: Callable[[float], Reference],
@@ -184,7 +187,7 @@ class LawBatch:
 
     ``groups``: ``(slice, law)`` pairs covering ``0..n`` (each law from
     ``make_batch_controller(params, len(slice))``; only its ``step``, ``internal(name)``
-    and ``internal_names`` are used). ``control(state)`` returns a :class:`ControlOutput`
+    and ``internal_names`` are used). ``control(state)`` returns a :class:`BatchOutput`
     whose ``internals`` is this object (read with :meth:`internal_into`).
     """
 
@@ -214,14 +217,14 @@ class LawBatch:
             if name in names:
                 out[sl] = law.internal(name)
 
-    def control(self, state: BatchState) -> ControlOutput:
+    def control(self, state: BatchState) -> BatchOutput:
         """Step every law once on its vehicles' columns of ``state``."""
         ref = self.reference(state.t)
         tau = np.empty(self.n)
         eta, nu, z_dot, ach = state.eta, state.nu, state.z_dot, state.tau_achieved
         for sl, law, _ in self.groups:
             tau[sl] = law.step(eta[:, sl], nu[:, sl], z_dot[sl], ref, self.period, ach[sl])
-        return ControlOutput(tau, ref, self, self._safe)
+        return BatchOutput(tau, ref, self, self._safe)
 
 
 def _masked(state: Any, active: np.ndarray) -> BatchState:

@@ -23,8 +23,9 @@ import yaml
 from auv_dive_control.errors import ParameterError
 from auv_dive_control.reference import Reference, SinusoidReference
 from auv_dive_control.runlog import RunLog
-from auv_dive_sim.closed_loop import (LawRuntime, Observer, measured_state,
-                                      measurement_to_state, run_closed_loop)
+from auv_dive_control.runtime import ControllerRuntime
+from auv_dive_sim.closed_loop import (Observer, measured_state, measurement_to_state,
+                                      run_closed_loop)
 from auv_dive_sim.diving3 import Diving3Params
 from auv_dive_sim.models import MODELS
 from auv_dive_sim.plant import Measurement, Plant, SimConfig
@@ -230,10 +231,10 @@ def run_scenario(controller: Any, cfg: ScenarioConfig, vehicle: Any = None,
     Parameters
     ----------
     controller
-        a law from :func:`auv_dive_control.laws.make_controller` (wrapped with the
-        reference into :class:`~auv_dive_sim.closed_loop.LawRuntime`), or a controller
-        runtime (``control(state) -> output``, ``internal_names``; it owns its reference,
-        so ``reference`` must then be None).
+        a law from :func:`auv_dive_control.laws.make_controller` (run through
+        ``ControllerRuntime.headless(law, rate, reference=...)``), or a controller runtime
+        (``control(state) -> output``, ``internal_names``; it owns its reference, so
+        ``reference`` must then be None).
     cfg
         the scenario.
     vehicle
@@ -262,7 +263,8 @@ def run_scenario(controller: Any, cfg: ScenarioConfig, vehicle: Any = None,
             raise ParameterError(msg)
         runtime = controller
     else:
-        runtime = LawRuntime(controller, reference or cfg.reference(), tc)
+        runtime = ControllerRuntime.headless(controller, cfg.control_rate_hz,
+                                             reference=reference or cfg.reference())
     if to_state is None:
         # looked up here (module global) so that a test may substitute the conversion
         to_state = (measurement_to_state if plant.model.nu_lacks_exogenous_heave

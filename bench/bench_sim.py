@@ -2,7 +2,8 @@
 
 Single vehicle: 600 s at dt = 0.01 s with RK4 through ``Plant.step`` (fins mode, commands
 held for 0.05 s as a 20 Hz controller would, plus one measure() per period). Batch:
-``derivatives_batch`` + ``rk4_step`` for n vehicles, per-vehicle throughput.
+``derivatives_batch`` + ``rk4_step`` for n vehicles, per-vehicle throughput, and the same
+``Plant`` with a batch axis (``Plant.batch``: fins, noise, 50 Hz commands and measure()).
 """
 from __future__ import annotations
 
@@ -61,6 +62,20 @@ def bench_batch(n_vehicles: int, seconds: float, dt: float) -> float:
     return seconds * n_vehicles / wall
 
 
+def bench_batch_plant(n_vehicles: int, seconds: float) -> float:
+    """Return vehicle-seconds per wall second of ``Plant.batch`` (fins, noise, 50 Hz)."""
+    cfgs = [SimConfig(actuator_mode='fins', noise_enabled=True, noise_seed=i)
+            for i in range(n_vehicles)]
+    plant = Plant.batch([load_params()] * n_vehicles, cfgs)
+    phase = np.arange(n_vehicles)
+    steps = int(round(seconds / 0.02))
+    t0 = time.perf_counter()
+    for k in range(steps):
+        plant.step(0.02, ActuatorCommand(pitch_torque=0.5 * np.sin(0.004 * k + phase)))
+        plant.measure()
+    return seconds * n_vehicles / (time.perf_counter() - t0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument('--seconds', type=float, default=600.0, help='simulated time, s')
@@ -76,6 +91,9 @@ def main() -> None:
     rate = bench_batch(args.n, 60.0, 0.01)
     print(f'batch n={args.n}, RK4 dt=0.01: {rate:.0f} vehicle-seconds per wall s '
           f'({rate / args.n:.0f} x real time for each vehicle)')
+    rate = bench_batch_plant(args.n, 60.0)
+    print(f'batch Plant n={args.n} (fins, noise, 50 Hz step + measure): {rate:.0f} '
+          f'vehicle-seconds per wall s')
 
 
 if __name__ == '__main__':

@@ -46,6 +46,7 @@ def test_real_scenario_end_to_end(tmp_path: Path) -> None:
     from auv_dive_control.laws import make_controller
     from auv_dive_control.metrics import compute_metrics
     from auv_dive_control.params import load_params_file
+    from auv_dive_sim.closed_loop import LawController
     from auv_dive_sim.scenario import ScenarioConfig, run_scenario
     from auv_dive_sim.plant import SimConfig
     from auv_dive_sim.remus100 import load_params
@@ -76,7 +77,9 @@ def test_real_scenario_end_to_end(tmp_path: Path) -> None:
                              initial_eta=(0.0, 0.0, r['draw.initial_depth'], 0.0, 0.0, 0.0),
                              sim=sim)
         ctl = make_controller(load_params_file(dict(spec.controllers)[r['controller']]))
-        m = compute_metrics(run_scenario(ctl, cfg, vehicle=vehicle))
+        # the campaign steps the bare law (as its batched path does), not the runtime
+        bare = LawController(ctl, cfg.reference(), cfg.control_period)
+        m = compute_metrics(run_scenario(bare, cfg, vehicle=vehicle))
         np.testing.assert_allclose(
             [r['rms_depth_error_m'], r['max_depth_error_m'], r['effort_rms_Nm']],
             [m['rms_e_z'], m['max_e_z'], m['rms_tau']], rtol=1e-12)

@@ -11,7 +11,8 @@ from auv_dive_control.batch_laws import make_batch_controller
 from auv_dive_control.laws import make_controller
 from auv_dive_control.params import load_params_file, validate
 from auv_dive_control.reference import Reference, SinusoidReference
-from auv_dive_sim.closed_loop import (RUNTIME_PREFIX, LawBatch, LawRuntime, Period,
+from auv_dive_control.runtime import ControllerRuntime
+from auv_dive_sim.closed_loop import (RUNTIME_PREFIX, LawBatch, LawController, Period,
                                       measured_state, measurement_to_state, run_closed_loop,
                                       run_closed_loop_batch)
 from auv_dive_sim.frames import body_velocity_over_ground
@@ -28,11 +29,13 @@ def _params(law: str):
     return validate(load_params_file(CONFIG / f'controller_{law}.yaml'), strict_types=True)
 
 
-def _runtime(law: str = 'robust', ref=None) -> LawRuntime:
-    return LawRuntime(make_controller(_params(law)), ref or SinusoidReference(), TC)
+def _runtime(law: str = 'robust', ref=None) -> ControllerRuntime:
+    return ControllerRuntime.headless(make_controller(_params(law)), 1.0 / TC,
+                                      reference=ref or SinusoidReference())
 
 
-def test_stand_in_runtime_steps_once_with_the_runtime_layout() -> None:
+def test_the_runtime_is_the_one_vehicle_controller() -> None:
+    """control(state) steps the law once: the runtime's row is the prefix + the law's."""
     rt = _runtime()
     law = make_controller(_params('robust'))
     plant = make_plant(ScenarioConfig(duration=1.0))
@@ -95,7 +98,7 @@ def test_a_diverging_plant_stops_after_its_step_in_both_loops() -> None:
     """The unstable toy overflows; one vehicle and a batch stop it at the same plant.t."""
     law = make_controller({'law': 'pid'})
     ref = SinusoidReference(10.0, 0.0, 0.2)
-    one = run_closed_loop(_toy_plant([900.0], False), LawRuntime(law, ref, TC), 500, TC,
+    one = run_closed_loop(_toy_plant([900.0], False), LawController(law, ref, TC), 500, TC,
                           1.54, math.inf)
     stopped = one.meta['stopped_at']
     assert stopped is not None and 0.0 < stopped < 10.0
@@ -107,11 +110,26 @@ def test_a_diverging_plant_stops_after_its_step_in_both_loops() -> None:
     assert logs[0].meta['stopped_at'] == stopped and len(logs[0]) == len(one)
     np.testing.assert_allclose(logs[0]['tau_cmd'], one['tau_cmd'], rtol=1e-12)
     # the stable toy beside it ran to the end, as it does alone
-    alone = run_closed_loop(_toy_plant([0.0], False), LawRuntime(
+    alone = run_closed_loop(_toy_plant([0.0], False), LawController(
         make_controller({'law': 'pid'}), ref, TC), 500, TC, 1.54, math.inf)
     assert logs[1].meta['stopped_at'] is None and len(logs[1]) == 500
     np.testing.assert_allclose(logs[1]['z'], alone['z'], rtol=1e-13)
     np.testing.assert_allclose(logs[1]['tau_cmd'], alone['tau_cmd'], rtol=1e-12, atol=1e-14)
+    # the controller runtime instead answers the runaway (|q| > 3 rad/s) with its safe state
+    safe = run_closed_loop(_toy_plant([900.0], False), ControllerRuntime.headless(
+        make_controller({'law': 'pid'}), 1.0 / TC, reference=ref), 500, TC, 1.54, math.inf)
+    assert safe.meta['stopped_at'] == stopped
+    assert safe['tau_cmd'][-1] == 0.0 and safe.internal('safe') is None   # prefix stripped
+
+
+def test_bare_law_controller_equals_the_runtime_on_a_clean_run() -> None:
+    cfg = ScenarioConfig(duration=4.0)
+    bare = run_closed_loop(make_plant(cfg), LawController(
+        make_controller(_params('robust')), cfg.reference(), TC), 200, TC, 1.54, 50.0)
+    rt = run_closed_loop(make_plant(cfg), _runtime('robust', cfg.reference()), 200, TC,
+                         1.54, 50.0)
+    np.testing.assert_array_equal(bare['tau_cmd'], rt['tau_cmd'])
+    np.testing.assert_array_equal(bare.internals, rt.internals)
 
 
 def _batch_runs(cfgs, laws_by_vehicle, periods):

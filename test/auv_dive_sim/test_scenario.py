@@ -126,8 +126,9 @@ def test_plants_of_the_scenario_models() -> None:
 
 
 def test_a_runtime_owns_its_reference() -> None:
-    from auv_dive_sim.closed_loop import LawRuntime
-    rt = LawRuntime(make_controller(_params('pid')), ScenarioConfig().reference(), 0.02)
+    from auv_dive_control.runtime import ControllerRuntime
+    rt = ControllerRuntime.headless(make_controller(_params('pid')), 50.0,
+                                    reference=ScenarioConfig().reference())
     cfg = ScenarioConfig(duration=1.0)
     log = run_scenario(rt, cfg)
     ref_log = run_scenario(make_controller(_params('pid')), cfg)
