@@ -13,12 +13,13 @@ import sys
 import time
 from pathlib import Path
 
+from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws import make_controller
 from auv_dive_control.metrics import compute_metrics, format_table
-from auv_dive_control.errors import ParameterError
 from auv_dive_control.params import load_params_file, validate
 from auv_dive_control.plots import plot_all
 from auv_dive_control.runlog import RunLog
+from auv_dive_core.paths import config_path
 from auv_dive_sim.scenario import load_scenario, run_scenario
 
 __all__ = ['main', 'RUNS']
@@ -34,7 +35,6 @@ RUNS: tuple[tuple[str, str, str], ...] = (
 
 
 def _config(name: str) -> Path:
-    from auv_dive_core.paths import config_path
     return config_path(name)
 
 
