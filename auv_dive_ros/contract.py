@@ -29,7 +29,7 @@ __all__ = [
 ]
 
 # Topics (relative: a namespace or remap moves the whole vehicle).
-CLOCK = 'clock'
+CLOCK = '/clock'              # absolute: one clock for the whole graph
 ODOM = 'odom'
 ODOM_NED = 'odom_ned'
 DIVING_STATE = 'diving_state'
@@ -40,7 +40,7 @@ CMD_FINS = 'cmd/fins'
 CMD_SPEED = 'cmd/speed'
 REFERENCE_DEPTH = 'reference/depth'
 CONTROLLER_INTERNALS = 'controller/internals'
-DIAGNOSTICS = 'diagnostics'
+DIAGNOSTICS = '/diagnostics'  # absolute: one diagnostics bus (ROS tools expect it)
 
 # Frame ids: REP 105 names for ENU/FLU, `_ned`/`_frd` suffixes for the marine frames.
 FRAME_ODOM = 'odom'

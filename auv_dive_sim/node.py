@@ -3,22 +3,24 @@ Simulator node ``auv_dive_simulator``: the REMUS 100 Plant over DDS.
 
 Publishes per control period: ``odom`` (nav_msgs/Odometry, pose in ``odom`` ENU, twist
 in ``base_link`` FLU, body velocity over ground, so ``R twist`` gives the depth rate with
-the exogenous dfz), ``odom_ned`` (same in ``odom_ned`` / ``base_link_frd``),
-``diving_state`` and ``sim/truth`` (labelled Float64MultiArray), ``fins``
-(sensor_msgs/JointState, achieved angles in rad; the stern plane's ``effort`` is the
-achieved pitch moment in N m, FRD), ``clock``, and ``diagnostics``.
+the exogenous dfz), ``odom_ned`` (same in ``odom_ned`` / ``base_link_frd``), both with
+covariances from the configured sensor noise, ``diving_state`` and ``sim/truth``
+(labelled Float64MultiArray), ``fins`` (sensor_msgs/JointState, achieved angles in rad;
+the stern plane's ``effort`` is the achieved pitch moment in N m, FRD), ``/clock``
+(absolute; optional, ``publish_clock``) and ``/diagnostics`` (absolute, REP 107).
 
 Consumes ``cmd/pitch_torque`` (WrenchStamped, frame ``base_link`` or ``base_link_frd``),
-``cmd/fins`` (JointState, a direct fin angle wins over the torque), ``cmd/speed``
-(Float64, m/s).
+``cmd/fins`` (JointState, direct fin angles), ``cmd/speed`` (Float64, m/s). Torque and
+fin commands expire after ``command_timeout`` (the speed set-point holds); see
+:class:`CommandArbiter` for which one holds the fins.
 
 * Lockstep (``lockstep: true``): the state at ``t_k`` is published, then the node waits
   for a command stamped ``t_k`` before integrating one ``control_period``. No command
   within ``command_timeout`` (steady clock) -> the period runs with neutral fins, ERROR
   on diagnostics; the run goes on at real-time pace until commands return.
-* Free-running: a steady-clock timer paces one control period per ``control_period /
-  real_time_factor`` of wall time, with the latest command; a command older than
-  ``command_timeout`` -> neutral fins, ERROR on diagnostics.
+* Free-running: period ``k`` is due at ``t0 + k control_period / real_time_factor`` on the
+  steady clock (drift-free deadlines, not a periodic timer that accumulates lag); a late
+  tick catches up, a lag beyond ``_MAX_LAG_PERIODS`` is dropped and reported.
 """
 from __future__ import annotations
 
@@ -26,12 +28,13 @@ import dataclasses
 import math
 import sys
 import time
-from typing import Any
+from typing import Any, Mapping, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
@@ -46,11 +49,28 @@ from auv_dive_ros.main_loop import StartupError, parse_wait_spec, run_node
 from auv_dive_core.errors import ConfigError
 from auv_dive_sim.plant import ActuatorCommand, Plant, SimConfig
 
-__all__ = ['SimulatorNode', 'NODE_PARAMS', 'sim_param_specs', 'main']
+__all__ = ['SimulatorNode', 'NODE_PARAMS', 'CommandArbiter', 'sim_param_specs',
+           'odometry_covariances', 'COVARIANCE_FLOOR', 'main']
 
 NODE_NAME = 'auv_dive_simulator'
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 _HALF_PI = math.pi / 2
+_NS = 1_000_000_000
+
+#: variance added to every diagonal entry of the odometry covariances (SI units squared):
+#: a noise-free simulator still reports a positive-definite covariance (zero would read
+#: as "unknown" to many consumers).
+COVARIANCE_FLOOR = 1e-9
+#: a rejected / ignored / clipped command keeps its reason on diagnostics this long, s
+REPORT_HOLD = 2.0
+#: free-running: a lag beyond this many periods is dropped (reported), not caught up
+_MAX_LAG_PERIODS = 25
+#: free-running: a tick this many periods late is reported as behind the pace
+_BEHIND_PERIODS = 5
+#: free-running timers never fire faster than this (a high real_time_factor catches up)
+_MIN_TIMER_PERIOD = 0.001
+#: name of the ideal-torque limit (a SimConfig field once the plant has it)
+_TORQUE_LIMIT = 'torque_limit'
 
 # Ranges and units of the SimConfig fields (the core re-checks them in SimConfig).
 _SIM_RANGES: dict[str, tuple[float, float, str, bool]] = {
@@ -65,7 +85,10 @@ _SIM_RANGES: dict[str, tuple[float, float, str, bool]] = {
     'thrust_max': (0.0, math.inf, 'N', True),
     'dfz_gain': (-math.inf, math.inf, '1/s', False),
     'noise_seed': (0, 2**31 - 1, '', False),
+    _TORQUE_LIMIT: (0.0, math.inf, 'N m', True),
 }
+
+_PLANT_HAS_TORQUE_LIMIT = _TORQUE_LIMIT in SimConfig.field_names()
 
 NODE_PARAMS = (
     NodeParam('lockstep', False, bool, 'advance one control period only after the command '
@@ -73,18 +96,28 @@ NODE_PARAMS = (
               'time)', read_only=True),
     NodeParam('control_period', 0.02, float, 'period of state publication and command hold; '
               'a multiple of dt', 0.0, 10.0, 's', True, read_only=True),
-    NodeParam('command_timeout', 0.5, float, 'no command for this long (steady clock) -> '
-              'neutral fins, reported on diagnostics', 0.0, 3600.0, 's', True),
-    NodeParam('duration', 0.0, float, 'simulated time to run (0 = until shut down)', 0.0,
-              1e7, 's'),
+    NodeParam('command_timeout', 0.5, float, 'a command (torque, fins, speed) older than '
+              'this (steady clock) no longer holds the actuators: neutral fins, reported '
+              'on diagnostics', 0.0, 3600.0, 's', True),
+    NodeParam('duration', 0.0, float, 'simulated time to run (0 = until shut down); live: '
+              'a value at or below the current time ends the run at once', 0.0, 1e7, 's'),
     NodeParam('exit_at_end', False, bool, 'shut the node down once duration is reached'),
-    NodeParam('real_time_factor', 1.0, float, 'free-running pace: simulated s per wall s',
-              0.0, 1000.0, '', True),
+    NodeParam('real_time_factor', 1.0, float, 'free-running pace: simulated s per wall s; '
+              'live (the pace restarts from the current period)', 0.0, 1000.0, '', True),
     NodeParam('wait_for_subscribers', ['odom'], tuple, "before the first state wait until "
               "these publishers are matched: 'topic' or 'topic:count'", read_only=True),
     NodeParam('start_timeout', 20.0, float, 'give up waiting for subscribers after this',
               0.0, 3600.0, 's'),
-)
+    NodeParam('publish_clock', True, bool, 'publish /clock (false: another simulator or an '
+              'external source owns the shared clock)', read_only=True),
+    NodeParam('speed_limit', 2.5, float, 'cmd/speed outside [-speed_limit, speed_limit] is '
+              'rejected (the set-point is kept)', 0.0, 5.0, 'm/s', True),
+    NodeParam('hardware_id', '', str, "REP 107 hardware_id on /diagnostics ('' = the "
+              "node's name with its namespace, e.g. auv1/auv_dive_simulator)",
+              read_only=True),
+) + (() if _PLANT_HAS_TORQUE_LIMIT else (
+    NodeParam(_TORQUE_LIMIT, 10.0, float, 'ideal actuator: |pitch torque| limit; larger '
+              'commands are clipped and reported', 0.0, 1e6, 'N m', True, read_only=True),))
 
 
 def sim_param_specs() -> tuple[NodeParam, ...]:
@@ -92,7 +125,7 @@ def sim_param_specs() -> tuple[NodeParam, ...]:
     doc = SimConfig.__doc__ or ''
     out = []
     for f in dataclasses.fields(SimConfig):
-        default = f.default
+        default: Any = f.default
         lo, hi, unit, excl = _SIM_RANGES.get(f.name, (-math.inf, math.inf, '', False))
         desc = _field_doc(doc, f.name)
         if isinstance(default, bool):
@@ -120,6 +153,145 @@ def _field_doc(doc: str, name: str) -> str:
     return f'SimConfig.{name}'
 
 
+# -- command arbitration (pure: no rclpy) ------------------------------------------------
+
+class Held(NamedTuple):
+    """A command value and the steady time (ns) it arrived."""
+
+    value: float
+    rx_ns: int
+
+
+class Arbitration(NamedTuple):
+    """What holds the actuators for one period and who commanded it."""
+
+    command: ActuatorCommand
+    stern_source: str       # 'fins', 'torque' or 'none'
+    rudder_source: str      # 'fins' or 'none'
+
+
+class CommandArbiter:
+    """
+    Which command holds the actuators, with limits; no ROS.
+
+    Per joint, the freshest rule: the stern plane follows a direct ``cmd/fins`` angle
+    while it is younger than ``timeout_ns``, else a ``cmd/pitch_torque`` younger than
+    that, else it goes neutral (source ``'none'``). The rudder follows a fresh direct
+    angle, else 0. Out-of-range values are clipped (fin angles to ``fin_limit`` rad, an
+    ideal torque to ``torque_limit`` N m) and counted; ``cmd/speed`` outside
+    ``[-speed_limit, speed_limit]`` m/s or non-finite is rejected (the set-point stays).
+    """
+
+    def __init__(self, timeout_ns: int, fin_limit: float, torque_limit: float | None,
+                 speed_limit: float, speed: float) -> None:
+        self.timeout_ns = timeout_ns
+        self.fin_limit = fin_limit
+        self.torque_limit = torque_limit
+        self.speed_limit = speed_limit
+        self.speed = speed
+        self.torque: Held | None = None
+        self.stern: Held | None = None
+        self.rudder: Held | None = None
+        self.received = 0          # torque and fin commands taken
+        self.speed_commands = 0
+        self.clipped = 0
+        self.rejected = 0
+
+    def _clip(self, value: float, limit: float | None) -> float:
+        if limit is not None and abs(value) > limit:
+            self.clipped += 1
+            return math.copysign(limit, value)
+        return value
+
+    def on_torque(self, tau: float, now_ns: int) -> bool:
+        """Take a pitch torque (N m, FRD); return True when it was clipped."""
+        n = self.clipped
+        self.torque = Held(self._clip(tau, self.torque_limit), now_ns)
+        self.received += 1
+        return self.clipped > n
+
+    def on_fins(self, stern_plane: float | None, rudder: float | None, now_ns: int) -> bool:
+        """Take direct fin angles (rad; None = joint not commanded); True when clipped."""
+        n = self.clipped
+        if stern_plane is not None:
+            self.stern = Held(self._clip(stern_plane, self.fin_limit), now_ns)
+        if rudder is not None:
+            self.rudder = Held(self._clip(rudder, self.fin_limit), now_ns)
+        self.received += 1
+        return self.clipped > n
+
+    def on_speed(self, speed: float) -> str | None:
+        """Take a surge set-point (m/s); return why it was rejected, or None."""
+        if not math.isfinite(speed) or abs(speed) > self.speed_limit:
+            self.rejected += 1
+            return (f'cmd/speed must be finite and within +-{self.speed_limit} m/s, '
+                    f'got {speed}')
+        self.speed = float(speed)
+        self.speed_commands += 1
+        return None
+
+    def _fresh(self, held: Held | None, now_ns: int) -> bool:
+        return held is not None and now_ns - held.rx_ns <= self.timeout_ns
+
+    def arbitrate(self, now_ns: int) -> Arbitration:
+        """Return the command that holds the actuators at steady time ``now_ns``."""
+        stern, tau, source = None, None, 'none'
+        if self._fresh(self.stern, now_ns):
+            stern, source = self.stern.value, 'fins'     # type: ignore[union-attr]
+        elif self._fresh(self.torque, now_ns):
+            tau, source = self.torque.value, 'torque'    # type: ignore[union-attr]
+        rudder, r_source = 0.0, 'none'
+        if self._fresh(self.rudder, now_ns):
+            rudder, r_source = self.rudder.value, 'fins'  # type: ignore[union-attr]
+        return Arbitration(ActuatorCommand(tau, stern, rudder, self.speed), source, r_source)
+
+    def clear_attitude(self) -> None:
+        """Forget the torque and fin commands (lockstep: each period needs its answer)."""
+        self.torque = self.stern = self.rudder = None
+
+
+# -- odometry covariances (pure) ---------------------------------------------------------
+
+def odometry_covariances(config: SimConfig, eta: Any,
+                         ned: bool) -> tuple[list[float], list[float]]:
+    """
+    Pose and twist covariances (6x6 row-major, 36 floats) of the published odometry.
+
+    Pose (in the pose frame: ``odom`` ENU or ``odom_ned``): position variances from
+    ``noise_position_std`` (horizontal) and ``noise_depth_std`` (vertical), orientation
+    variances from ``noise_attitude_std``. Twist (in the child frame: ``base_link`` FLU or
+    ``base_link_frd``): the linear twist is ``(I - a a^T) nu + a z_dot`` with ``a`` the
+    body-frame down axis (third row of R(eta)), so its covariance is
+    ``s_v^2 (I - a a^T) + s_zd^2 a a^T`` (``noise_velocity_std``,
+    ``noise_depth_rate_std``); the angular twist has ``noise_rate_std``. Noise disabled:
+    zero. :data:`COVARIANCE_FLOOR` is added to every diagonal entry.
+    """
+    c = config
+    on = c.noise_enabled
+    s_pos = c.noise_position_std if on else 0.0
+    s_depth = c.noise_depth_std if on else 0.0
+    s_att = c.noise_attitude_std if on else 0.0
+    s_vel = c.noise_velocity_std if on else 0.0
+    s_zd = c.noise_depth_rate_std if on else 0.0
+    s_rate = c.noise_rate_std if on else 0.0
+    floor = COVARIANCE_FLOOR
+    pose = [0.0] * 36
+    for i, s in enumerate((s_pos, s_pos, s_depth, s_att, s_att, s_att)):
+        pose[7 * i] = s * s + floor
+    phi, theta = float(eta[3]), float(eta[4])
+    a = (-math.sin(theta), math.cos(theta) * math.sin(phi), math.cos(theta) * math.cos(phi))
+    sign = (1.0, 1.0, 1.0) if ned else (1.0, -1.0, -1.0)    # FRD -> FLU: v, w flip
+    twist = [0.0] * 36
+    dv = s_zd * s_zd - s_vel * s_vel
+    for i in range(3):
+        for j in range(3):
+            v = dv * a[i] * a[j] + (s_vel * s_vel if i == j else 0.0)
+            twist[6 * i + j] = v * sign[i] * sign[j]
+        twist[7 * i] += floor
+        twist[7 * (i + 3)] = s_rate * s_rate + floor
+    return pose, twist
+
+
 class SimulatorNode(Node):
     """The simulator shell around :class:`auv_dive_sim.plant.Plant`."""
 
@@ -130,7 +302,7 @@ class SimulatorNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._sim_specs = sim_param_specs()
         self.params = ParameterSet(self, NODE_PARAMS + self._sim_specs,
-                                   check_all=self._check)
+                                   check_all=self._check, on_change=self._on_params)
         unknown = undeclared_overrides(self)
         if unknown:
             msg = f'unknown parameter(s) {unknown} for {self.get_name()}'
@@ -145,21 +317,38 @@ class SimulatorNode(Node):
         self.period = p['control_period']
         self.period_ns = round(self.period * 1e9)
         self.lockstep = bool(p['lockstep'])
-        self.n_end = round(p['duration'] / self.period) if p['duration'] > 0 else None
+        self.n_end = self._n_end(p['duration'])
         self.k = 0
-        # Command state.
-        self._tau: float | None = None
-        self._ds: float | None = None
-        self._dr = 0.0
-        self._speed = self.config.speed
-        self._cmd_rx = None              # steady time of the last command
-        self._pending_ns: int | None = None
-        self._wait_start = None
-        self._timed_out = False
-        self.timeouts = 0
-        self.ignored_commands = 0
+        fqn = self.get_fully_qualified_name()
+        self.hardware_id = p['hardware_id'] or fqn.lstrip('/')
+        self.status_name = f'{fqn.lstrip("/")}: commands'
+        torque_limit = (p[_TORQUE_LIMIT] if self.config.actuator_mode == 'ideal' else None)
+        self.arbiter = CommandArbiter(round(p['command_timeout'] * 1e9), self.config.fin_limit,
+                                      torque_limit, p['speed_limit'], self.config.speed)
+        # Run state.
+        self.started = False
         self.finished = False
-        self._level, self._message = WARN, 'waiting for subscribers'
+        self.diverged = False
+        self._pending_ns: int | None = None     # lockstep: stamp of the state awaiting a command
+        self._wait_start_ns = 0
+        self._lockstep_timed_out = False
+        self._source = 'none'
+        self._rudder_source = 'none'
+        self.timeouts = 0                      # periods run neutral after commands stopped
+        self.ignored_commands = 0
+        self.overruns = 0                      # free-running lags dropped
+        self._last_ignored_ns: int | None = None
+        self._last_rejected_ns: int | None = None
+        self._last_clipped_ns: int | None = None
+        self._t0_ns = 0                        # free-running: deadline origin ...
+        self._k0 = 0                           # ... and the period it counts from
+        self._max_lag_ns = 0
+        self._pace_ns = self.period_ns / p['real_time_factor']
+        self._last_behind_ns: int | None = None
+        self._start_wall = time.time()
+        self._start_mono = time.monotonic()
+        self._t_first = self._start_mono
+        self._health: tuple[Any, ...] = ()
         self._odom_msg, self._odom_ned_msg = Odometry(), Odometry()
         # Publishers (odom first: it is what the controller waits for).
         self._odom_pub = self.create_publisher(Odometry, contract.ODOM, contract.QOS_STATE)
@@ -169,13 +358,16 @@ class SimulatorNode(Node):
         self._fins_pub = self.create_publisher(JointState, contract.FINS, contract.QOS_STATE)
         self._truth_pub = self.create_publisher(Float64MultiArray, contract.SIM_TRUTH,
                                                 contract.QOS_STATE)
-        self._clock_pub = self.create_publisher(ClockMsg, contract.CLOCK, contract.QOS_CLOCK)
+        self._clock_pub = (self.create_publisher(ClockMsg, contract.CLOCK, contract.QOS_CLOCK)
+                           if p['publish_clock'] else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                                contract.QOS_DIAGNOSTICS)
-        self._pubs = {contract.ODOM: self._odom_pub, contract.ODOM_NED: self._odom_ned_pub,
-                      contract.DIVING_STATE: self._dive_pub, contract.FINS: self._fins_pub,
-                      contract.SIM_TRUTH: self._truth_pub, contract.CLOCK: self._clock_pub,
-                      contract.DIAGNOSTICS: self._diag_pub}
+        pubs = {contract.ODOM: self._odom_pub, contract.ODOM_NED: self._odom_ned_pub,
+                contract.DIVING_STATE: self._dive_pub, contract.FINS: self._fins_pub,
+                contract.SIM_TRUTH: self._truth_pub, contract.DIAGNOSTICS: self._diag_pub}
+        if self._clock_pub is not None:
+            pubs[contract.CLOCK] = self._clock_pub
+        self._pubs = {name.lstrip('/'): pub for name, pub in pubs.items()}
         self._need = parse_wait_spec(p['wait_for_subscribers'])
         unknown = [t for t in self._need if t not in self._pubs]
         if unknown:
@@ -186,24 +378,25 @@ class SimulatorNode(Node):
         self.create_subscription(JointState, contract.CMD_FINS, self._on_fins,
                                  contract.QOS_COMMAND)
         self.create_subscription(Float64, contract.CMD_SPEED, self._on_speed, contract.QOS_COMMAND)
-        self._t_start = time.monotonic()
-        self._t_first = self._t_start
-        self._start_timer = self.create_timer(0.01, self._on_start, clock=self._steady)
-        self._tick_timer = None
-        # fine enough to detect the timeout promptly and, once timed out, to keep the
-        # lockstep run going at one control period per period of wall time
-        watch = min(0.05, p['command_timeout'] / 5.0, self.period)
-        self._watch_timer = self.create_timer(watch, self._on_watchdog, clock=self._steady)
-        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        self._start_timer: Any = self.create_timer(0.01, self._on_start, clock=self._steady)
+        self._tick_timer: Any = None
+        self._watch_timer: Any = None
+        self._make_watchdog(p['command_timeout'])
+        self.create_timer(1.0, self._heartbeat, clock=self._steady)
+        self._update_health(force=True)
         self.get_logger().info(
             f'{"lockstep" if self.lockstep else "free-running"}, control period '
-            f'{self.period} s, dt {self.config.dt} s, actuator {self.config.actuator_mode}')
+            f'{self.period} s, dt {self.config.dt} s, actuator {self.config.actuator_mode}, '
+            f'{"publishing" if self._clock_pub else "not publishing"} {contract.CLOCK}')
 
     # -- parameters -------------------------------------------------------------------
-    def _sim_config(self, values: dict[str, Any]) -> SimConfig:
+    def _sim_config(self, values: Mapping[str, Any]) -> SimConfig:
         names = SimConfig.field_names()
         return SimConfig.from_dict({k: v for k, v in values.items() if k in names},
                                    source='ROS parameters')
+
+    def _n_end(self, duration: float) -> int | None:
+        return round(duration / self.period) if duration > 0 else None
 
     def _check(self, values: dict[str, Any]) -> str | None:
         try:
@@ -217,139 +410,221 @@ class SimulatorNode(Node):
                     f'multiple of dt ({cfg.dt} s)')
         return None
 
+    def _on_params(self, values: dict[str, Any]) -> None:
+        """Apply an accepted live update (raise ValueError to refuse it)."""
+        old = self.params.as_dict()
+        if values['duration'] != old['duration'] and self.finished:
+            msg = 'duration: the run has already finished'
+            raise ValueError(msg)
+        self.n_end = self._n_end(values['duration'])
+        self.arbiter.timeout_ns = round(values['command_timeout'] * 1e9)
+        self.arbiter.speed_limit = values['speed_limit']
+        if values['command_timeout'] != old['command_timeout']:
+            self._make_watchdog(values['command_timeout'])
+        if values['real_time_factor'] != old['real_time_factor'] and self._tick_timer:
+            self._start_pace(values['real_time_factor'])
+
+    def _make_watchdog(self, command_timeout: float) -> None:
+        # fine enough to detect the timeout promptly and, once timed out, to keep the
+        # lockstep run going at one control period per period of wall time
+        if self._watch_timer is not None:
+            self.destroy_timer(self._watch_timer)
+        watch = min(0.05, command_timeout / 5.0, self.period)
+        self._watch_timer = self.create_timer(watch, self._on_watchdog, clock=self._steady)
+
     # -- commands ---------------------------------------------------------------------
     def _accept(self, stamp: Any) -> bool:
-        """Lockstep: True when a command answers the pending state."""
+        """Lockstep: True when a command answers the pending state (else counted)."""
         if not self.lockstep:
-            self._cmd_rx = self._steady.now()
             return True
-        ns = cv.stamp_to_nanoseconds(stamp)
-        if self._pending_ns is None or ns != self._pending_ns:
+        if self._pending_ns is None or cv.stamp_to_nanoseconds(stamp) != self._pending_ns:
             self.ignored_commands += 1
+            self._last_ignored_ns = time.monotonic_ns()
+            self.get_logger().warning(
+                'ignored a command whose stamp is not the pending state (lockstep)',
+                throttle_duration_sec=5.0)
             return False
-        self._cmd_rx = self._steady.now()
         return True
+
+    def _rejected(self, topic: str, reason: str) -> None:
+        if topic != contract.CMD_SPEED:      # the arbiter counted its own rejection
+            self.arbiter.rejected += 1
+        self._last_rejected_ns = time.monotonic_ns()
+        self.get_logger().warning(f'rejected {topic}: {reason}', throttle_duration_sec=1.0)
+        self._update_health()
+
+    def _clipped(self, topic: str) -> None:
+        self._last_clipped_ns = time.monotonic_ns()
+        self.get_logger().warning(f'clipped {topic} to the actuator limit',
+                                  throttle_duration_sec=5.0)
 
     def _on_torque(self, msg: WrenchStamped) -> None:
         try:
             tau = cv.wrench_to_pitch_torque(msg)
         except cv.ConversionError as exc:
-            self.get_logger().warning(f'ignored cmd/pitch_torque: {exc}',
-                                      throttle_duration_sec=1.0)
+            self._rejected(contract.CMD_PITCH_TORQUE, str(exc))
             return
-        if self._accept(msg.header.stamp):
-            self._tau = tau
-            if self.lockstep:
-                self._advance()
+        if not self._accept(msg.header.stamp):
+            return
+        if self.arbiter.on_torque(tau, time.monotonic_ns()):
+            self._clipped(contract.CMD_PITCH_TORQUE)
+        if self.lockstep:
+            self._advance()
 
     def _on_fins(self, msg: JointState) -> None:
         try:
             ds, dr = cv.joint_state_to_fins(msg)
         except cv.ConversionError as exc:
-            self.get_logger().warning(f'ignored cmd/fins: {exc}', throttle_duration_sec=1.0)
+            self._rejected(contract.CMD_FINS, str(exc))
             return
-        if self._accept(msg.header.stamp):
-            self._ds = ds
-            self._dr = dr if dr is not None else self._dr
-            if self.lockstep:
-                self._advance()
+        if ds is None and dr is None:
+            self._rejected(contract.CMD_FINS, 'no stern_plane or rudder joint')
+            return
+        if not self._accept(msg.header.stamp):
+            return
+        if self.arbiter.on_fins(ds, dr, time.monotonic_ns()):
+            self._clipped(contract.CMD_FINS)
+        if self.lockstep:
+            self._advance()
 
     def _on_speed(self, msg: Float64) -> None:
-        if math.isfinite(msg.data):
-            self._speed = float(msg.data)
+        err = self.arbiter.on_speed(float(msg.data))
+        if err:
+            self._rejected(contract.CMD_SPEED, err)
 
     # -- stepping ---------------------------------------------------------------------
     def _on_start(self) -> None:
+        # One-shot: the executor may already have queued more calls of this timer.
+        if self.started or self.finished:
+            return
         ready = all(self._pubs[t].get_subscription_count() >= n
                     for t, n in self._need.items())
-        waited = time.monotonic() - self._t_start
+        waited = time.monotonic() - self._start_mono
         if not ready and waited < self.params['start_timeout']:
             return
+        self.started = True
+        self._start_timer.cancel()
+        self.destroy_timer(self._start_timer)
         if not ready:
             self.get_logger().warning(f'subscribers {self._need} not all matched after '
                                       f'{waited:.1f} s; starting anyway')
-        self.destroy_timer(self._start_timer)
-        self._set_health(OK, 'running')
         self._t_first = time.monotonic()
         self._publish_state()
-        if not self.lockstep:
-            pace = self.period / self.params['real_time_factor']
-            self._tick_timer = self.create_timer(pace, self._on_tick, clock=self._steady)
+        if not self.lockstep and not self.finished:
+            self._start_pace(self.params['real_time_factor'])
+        self._update_health()
 
-    def _command(self, neutral: bool) -> ActuatorCommand:
-        if neutral:
-            return ActuatorCommand(None, None, 0.0, self._speed)
-        return ActuatorCommand(self._tau, self._ds, self._dr, self._speed)
+    def _start_pace(self, rtf: float) -> None:
+        """Free-running: deadlines from now, period k0 + j due at t0 + j period / rtf."""
+        self._t0_ns = time.monotonic_ns()
+        self._k0 = self.k
+        self._pace_ns = self.period_ns / rtf
+        self._max_lag_ns = 0
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+            self.destroy_timer(self._tick_timer)
+        self._tick_timer = self.create_timer(max(self._pace_ns * 1e-9, _MIN_TIMER_PERIOD),
+                                             self._on_tick, clock=self._steady)
 
-    def _advance(self, neutral: bool = False) -> None:
-        """Integrate one control period with the current command and publish the state."""
+    def _on_tick(self) -> None:
+        """Free-running: run every period whose deadline has passed (deadline-driven)."""
+        if self.finished or not self.started:
+            return
+        now = time.monotonic_ns()
+        due = self._k0 + int((now - self._t0_ns) // self._pace_ns)
+        behind = due - self.k
+        if behind <= 0:
+            return
+        if behind > _MAX_LAG_PERIODS:
+            # Too far behind to catch up without a burst: drop the lag, report it.
+            self.overruns += 1
+            self.get_logger().warning(
+                f'free-running: {behind} periods behind the real-time pace; lag dropped',
+                throttle_duration_sec=5.0)
+            self._t0_ns, self._k0 = now, self.k + 1
+            self._last_behind_ns = now
+            behind = 1
+        lag = int(now - (self._t0_ns + (self.k + 1 - self._k0) * self._pace_ns))
+        self._max_lag_ns = max(self._max_lag_ns, lag)
+        if lag > _BEHIND_PERIODS * self._pace_ns:
+            self._last_behind_ns = now
+        for _ in range(behind):
+            if self.finished:
+                break
+            arb = self.arbiter.arbitrate(time.monotonic_ns())
+            self._source, self._rudder_source = arb.stern_source, arb.rudder_source
+            if arb.stern_source == 'none' and self.arbiter.received:
+                self.timeouts += 1
+            self._advance(arb.command)
+        self._update_health()
+
+    def _advance(self, command: ActuatorCommand | None = None) -> None:
+        """Integrate one control period and publish the state (lockstep: the answer)."""
         if self.finished:
             return
+        if command is None:     # lockstep: the command that answered the pending state
+            arb = self.arbiter.arbitrate(time.monotonic_ns())
+            self._source, self._rudder_source = arb.stern_source, arb.rudder_source
+            command = arb.command
+            self.arbiter.clear_attitude()
+            self._lockstep_timed_out = False
         self._pending_ns = None
         try:
-            self.plant.step(self.period, self._command(neutral))
-        except FloatingPointError as exc:
-            self._set_health(ERROR, f'plant diverged: {exc}')
+            self.plant.step(self.period, command)
+        except (FloatingPointError, ValueError) as exc:
+            self.diverged = True
+            self.get_logger().error(f'plant stopped: {exc}')
             self._finish(1)
             return
         self.k += 1
-        if not neutral and self._timed_out:
-            self._timed_out = False
-            self._set_health(OK, 'commands resumed')
         self._publish_state()
 
-    def _on_tick(self) -> None:
+    def _on_watchdog(self) -> None:
         if self.finished:
             return
-        stale = (self._cmd_rx is None or (self._steady.now() - self._cmd_rx).nanoseconds
-                 > self.params['command_timeout'] * 1e9)
-        if stale and self._cmd_rx is not None and not self._timed_out:
-            self._timeout('no command for more than '
-                          f"{self.params['command_timeout']} s")
-        elif not stale and self._timed_out:
-            self._timed_out = False
-            self._set_health(OK, 'commands resumed')
-        self._advance(neutral=stale)
-
-    def _on_watchdog(self) -> None:
-        if not self.lockstep or self._pending_ns is None or self.finished:
+        if self.started and self.n_end is not None and self.k >= self.n_end:
+            self._finish(0)      # duration lowered live to the current time or below
             return
-        waited = (self._steady.now() - self._wait_start).nanoseconds * 1e-9
-        limit = self.params['command_timeout']
-        if self._timed_out:
-            limit = min(limit, self.period)   # keep going at real-time pace meanwhile
-        if waited > limit:
-            if not self._timed_out:
-                self._timeout(f'no command for t = {self._pending_ns * 1e-9:.3f} s within '
-                              f'{self.params["command_timeout"]} s')
-            self.timeouts += 1
-            self._tau, self._ds = None, None
-            self._advance(neutral=True)
-
-    def _timeout(self, reason: str) -> None:
-        self._timed_out = True
-        self.get_logger().error(f'command timeout: {reason}; fins neutral')
-        self._set_health(ERROR, f'command timeout: {reason}; fins neutral')
+        if self.lockstep and self._pending_ns is not None:
+            waited = (time.monotonic_ns() - self._wait_start_ns) * 1e-9
+            limit = self.params['command_timeout']
+            if self._lockstep_timed_out:
+                limit = min(limit, self.period)   # keep going at real-time pace meanwhile
+            if waited > limit:
+                if not self._lockstep_timed_out:
+                    self.get_logger().error('command timeout: no command for the pending '
+                                            'state; fins neutral')
+                self._lockstep_timed_out = True
+                self.timeouts += 1
+                self.arbiter.clear_attitude()
+                self._source, self._rudder_source = 'none', 'none'
+                self._advance(ActuatorCommand(None, None, 0.0, self.arbiter.speed))
+        self._update_health()
 
     def _publish_state(self) -> None:
         m = self.plant.measure()
         t = m.t
         stamp = cv.seconds_to_stamp(t)
-        ns = cv.stamp_to_nanoseconds(stamp)
         if self.lockstep:
-            self._pending_ns = ns
-            self._wait_start = self._steady.now()
-        odom = cv.state_to_odometry(t, m.eta, m.nu, m.z_dot, out=self._odom_msg)
+            self._pending_ns = cv.stamp_to_nanoseconds(stamp)
+            self._wait_start_ns = time.monotonic_ns()
+        odom = cv.state_to_odometry(t, m.eta.tolist(), m.nu.tolist(), m.z_dot,
+                                    out=self._odom_msg)
         odom.header.stamp = stamp
+        odom.pose.covariance, odom.twist.covariance = odometry_covariances(
+            self.config, m.eta, ned=False)
         self._odom_pub.publish(odom)   # first: the controller waits for it
         fins = cv.fins_to_joint_state(t, m.stern_plane, m.rudder)
         fins.effort = [float(m.pitch_torque), 0.0]
         fins.header.stamp = stamp
         self._fins_pub.publish(fins)
-        self._clock_pub.publish(ClockMsg(clock=stamp))
-        odom_ned = cv.state_to_odometry(t, m.eta, m.nu, m.z_dot, ned=True,
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
+        odom_ned = cv.state_to_odometry(t, m.eta.tolist(), m.nu.tolist(), m.z_dot, ned=True,
                                         out=self._odom_ned_msg)
         odom_ned.header.stamp = stamp
+        odom_ned.pose.covariance, odom_ned.twist.covariance = odometry_covariances(
+            self.config, m.eta, ned=True)
         self._odom_ned_pub.publish(odom_ned)
         eta, nu = m.eta, m.nu
         self._dive_pub.publish(cv.labelled_array(
@@ -360,35 +635,89 @@ class SimulatorNode(Node):
             contract.SIM_TRUTH_LABELS,
             (t, tr['f_q'], tr['b'], tr['b_inv_f_q'], tr['dfz'], tr['tau'])))
         if self.n_end is not None and self.k >= self.n_end:
-            self._set_health(OK, f'finished: {t:.3f} s simulated')
             self._finish(0)
 
     def _finish(self, code: int) -> None:
+        if self.finished:
+            return
         self.finished = True
         self._pending_ns = None
         self.exit_code = code
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
         wall = time.monotonic() - self._t_first
         self.get_logger().info(f'run finished at t = {self.plant.t:.3f} s '
-                               f'({self.k} periods, {self.timeouts} timed out) in {wall:.3f} s '
+                               f'({self.k} periods, {self.timeouts} neutral) in {wall:.3f} s '
                                f'wall: real-time factor {self.plant.t / max(wall, 1e-9):.2f}')
+        self._update_health()
         if self.params['exit_at_end']:
             for pub in self._pubs.values():
                 pub.wait_for_all_acked(Duration(seconds=2.0))
             self.done.set_result(code)
 
     # -- diagnostics ------------------------------------------------------------------
-    def _set_health(self, level: bytes, message: str) -> None:
-        changed = (level, message) != (self._level, self._message)
-        self._level, self._message = level, message
-        if changed:
-            self._publish_diagnostics()
+    def _recent(self, t_ns: int | None, now_ns: int) -> bool:
+        return t_ns is not None and now_ns - t_ns <= REPORT_HOLD * 1e9
 
-    def _publish_diagnostics(self) -> None:
-        values = {'t': f'{self.plant.t:.3f}', 'periods': self.k, 'lockstep': self.lockstep,
-                  'command_timeouts': self.timeouts, 'ignored_commands': self.ignored_commands,
-                  'fins_neutral': self._timed_out}
-        st = cv.diagnostic_status(f'{NODE_NAME}: commands', NODE_NAME, self._level,
-                                  self._message, values)
+    def health(self) -> tuple[bytes, str]:
+        """Level and reason text (no numbers: they go in the key/values)."""
+        now = time.monotonic_ns()
+        reasons: list[tuple[bytes, str]] = []
+        if self.diverged:
+            reasons.append((ERROR, 'plant stopped: non-finite state'))
+        elif self.finished:
+            reasons.append((OK, 'finished'))
+        elif not self.started:
+            reasons.append((WARN, 'waiting for subscribers'))
+        elif self._source == 'none' and not self.arbiter.received:
+            reasons.append((WARN, 'no command since start; fins neutral'))
+        elif self._source == 'none':
+            reasons.append((ERROR, 'command timeout; fins neutral'))
+        if self.started and not self.finished:
+            if self._recent(self._last_rejected_ns, now):
+                reasons.append((WARN, 'commands rejected'))
+            if self._recent(self._last_ignored_ns, now):
+                reasons.append((WARN, 'commands ignored (stamp is not the pending state)'))
+            if self._recent(self._last_clipped_ns, now):
+                reasons.append((OK, 'commands clipped to the actuator limits'))
+            if not self.lockstep and self._recent(self._last_behind_ns, now):
+                reasons.append((WARN, 'behind the real-time pace'))
+        if not reasons or all(level == OK for level, _ in reasons) and not self.finished:
+            reasons.insert(0, (OK, 'running'))
+        level = max(lv for lv, _ in reasons)
+        return level, '; '.join(text for _, text in reasons)
+
+    def _values(self) -> dict[str, object]:
+        a = self.arbiter
+        return {'t': f'{self.plant.t:.3f}', 'periods': self.k, 'lockstep': self.lockstep,
+                'active_source': self._source, 'rudder_source': self._rudder_source,
+                'fins_neutral': self._source == 'none',
+                'commands_received': a.received, 'speed_commands': a.speed_commands,
+                'clipped_commands': a.clipped,
+                'rejected_commands': a.rejected, 'ignored_commands': self.ignored_commands,
+                'command_timeouts': self.timeouts, 'command_timeout': a.timeout_ns * 1e-9,
+                'torque_limit': a.torque_limit if a.torque_limit is not None else 'none',
+                'speed_setpoint': a.speed, 'real_time_factor': self.params['real_time_factor'],
+                'max_lag': f'{self._max_lag_ns * 1e-9:.4f}', 'overruns': self.overruns,
+                'publish_clock': self._clock_pub is not None,
+                'episode_start': f'{self._start_wall:.3f}'}
+
+    def _update_health(self, force: bool = False) -> None:
+        """Publish /diagnostics when the health state changes (not on every period)."""
+        level, message = self.health()
+        key = (level, message, self._source, self._rudder_source, self.finished)
+        if force or key != self._health:
+            self._health = key
+            self._publish_diagnostics(level, message)
+
+    def _heartbeat(self) -> None:
+        level, message = self.health()
+        self._health = (level, message, self._source, self._rudder_source, self.finished)
+        self._publish_diagnostics(level, message)
+
+    def _publish_diagnostics(self, level: bytes, message: str) -> None:
+        st = cv.diagnostic_status(self.status_name, self.hardware_id, level, message,
+                                  self._values())
         self._diag_pub.publish(cv.diagnostic_array(self.plant.t, [st]))
 
 

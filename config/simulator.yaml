@@ -1,7 +1,7 @@
 # Parameters of the simulator node (ROS 2 form). Keys below are the fields of
 # auv_dive_sim.plant.SimConfig (SI units, radians); SimConfig.from_yaml reads this file.
 # Doubles are written with a decimal point (ROS 2 rejects an int for a double parameter).
-auv_dive_simulator:
+/**:
   ros__parameters:
     dt: 0.01                      # physics step, s (fixed-step RK4)
     actuator_mode: ideal          # ideal: the paper's pitch torque enters the moment
