@@ -65,6 +65,8 @@ COVARIANCE_FLOOR = 1e-9
 REPORT_HOLD = 2.0
 #: free-running: a lag beyond this many periods is dropped (reported), not caught up
 _MAX_LAG_PERIODS = 25
+#: follow mode: no shared clock message for this long (steady s) is reported as stalled
+_CLOCK_STALL = 1.0
 #: free-running: a tick this many periods late is reported as behind the pace
 _BEHIND_PERIODS = 5
 #: free-running timers never fire faster than this (a high real_time_factor catches up)
@@ -378,6 +380,21 @@ class SimulatorNode(Node):
         self.create_subscription(JointState, contract.CMD_FINS, self._on_fins,
                                  contract.QOS_COMMAND)
         self.create_subscription(Float64, contract.CMD_SPEED, self._on_speed, contract.QOS_COMMAND)
+        # Not publishing /clock under use_sim_time: step on the shared clock (its owner's).
+        self.follow_clock = (self._clock_pub is None
+                             and bool(self.get_parameter('use_sim_time').value))
+        if self.follow_clock and self.lockstep:
+            msg = ('lockstep cannot follow a shared clock (publish_clock false with '
+                   'use_sim_time true); run it free-running or let it publish /clock')
+            raise StartupError(msg)
+        self._clock_ns: int | None = None      # latest shared clock time
+        self._episode_t0_ns = 0                # sim time of the episode's first state
+        self.episodes = 1
+        self._last_jump_ns: int | None = None
+        self._clock_rx_ns = 0
+        if self.follow_clock:
+            self.create_subscription(ClockMsg, contract.CLOCK, self._on_clock,
+                                     contract.QOS_CLOCK)
         self._start_timer: Any = self.create_timer(0.01, self._on_start, clock=self._steady)
         self._tick_timer: Any = None
         self._watch_timer: Any = None
@@ -497,6 +514,8 @@ class SimulatorNode(Node):
         # One-shot: the executor may already have queued more calls of this timer.
         if self.started or self.finished:
             return
+        if self.follow_clock and self._clock_ns is None:
+            return                       # no shared clock yet: nothing to start from
         ready = all(self._pubs[t].get_subscription_count() >= n
                     for t, n in self._need.items())
         waited = time.monotonic() - self._start_mono
@@ -509,10 +528,63 @@ class SimulatorNode(Node):
             self.get_logger().warning(f'subscribers {self._need} not all matched after '
                                       f'{waited:.1f} s; starting anyway')
         self._t_first = time.monotonic()
+        if self.follow_clock:
+            self._begin_episode(self._clock_ns or 0)
         self._publish_state()
-        if not self.lockstep and not self.finished:
+        if not self.lockstep and not self.follow_clock and not self.finished:
             self._start_pace(self.params['real_time_factor'])
         self._update_health()
+
+    def _begin_episode(self, clock_ns: int) -> None:
+        """Follow mode: the episode starts at the last period boundary of the clock."""
+        t0_ns = clock_ns // self.period_ns * self.period_ns
+        self._episode_t0_ns = t0_ns
+        state = self.plant.get_state()
+        state['t'] = t0_ns / 1e9
+        self.plant.set_state(state)
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        """Follow mode: run every period the shared clock has passed."""
+        ns = cv.stamp_to_nanoseconds(msg.clock)
+        self._clock_ns = ns
+        self._clock_rx_ns = time.monotonic_ns()
+        if not self.started or self.finished:
+            return
+        state_ns = self._episode_t0_ns + self.k * self.period_ns
+        if ns < state_ns - self.period_ns:
+            # The clock's owner restarted: a new episode from its new time, no stale state.
+            self.get_logger().warning('the shared clock jumped back: new episode',
+                                      throttle_duration_sec=1.0)
+            self.plant = Plant(self.plant.vehicle, self.config)
+            self.k = 0
+            self.episodes += 1
+            self.arbiter.clear_attitude()
+            self._start_wall = time.time()
+            self._last_jump_ns = time.monotonic_ns()
+            self._begin_episode(ns)
+            self._publish_state()
+            self._update_health()
+            return
+        behind = (ns - self._episode_t0_ns) // self.period_ns - self.k
+        if behind > _MAX_LAG_PERIODS:
+            # A clock jump forward: integrate the gap at once, publish its last state.
+            skip = behind - 1
+            if self.n_end is not None:
+                skip = max(0, min(skip, self.n_end - self.k - 1))
+            self.overruns += 1
+            self._last_behind_ns = time.monotonic_ns()
+            arb = self.arbiter.arbitrate(time.monotonic_ns())
+            try:
+                self.plant.step(skip * self.period, arb.command)
+            except (FloatingPointError, ValueError) as exc:
+                self.diverged = True
+                self.get_logger().error(f'plant stopped: {exc}')
+                self._finish(1)
+                return
+            self.k += skip
+            behind = 1
+        if behind > 0:
+            self._run_periods(behind)
 
     def _start_pace(self, rtf: float) -> None:
         """Free-running: deadlines from now, period k0 + j due at t0 + j period / rtf."""
@@ -548,7 +620,11 @@ class SimulatorNode(Node):
         self._max_lag_ns = max(self._max_lag_ns, lag)
         if lag > _BEHIND_PERIODS * self._pace_ns:
             self._last_behind_ns = now
-        for _ in range(behind):
+        self._run_periods(behind)
+
+    def _run_periods(self, n: int) -> None:
+        """Free-running: integrate ``n`` periods with the arbitrated commands."""
+        for _ in range(n):
             if self.finished:
                 break
             arb = self.arbiter.arbitrate(time.monotonic_ns())
@@ -667,6 +743,8 @@ class SimulatorNode(Node):
             reasons.append((ERROR, 'plant stopped: non-finite state'))
         elif self.finished:
             reasons.append((OK, 'finished'))
+        elif not self.started and self.follow_clock and self._clock_ns is None:
+            reasons.append((WARN, 'waiting for the shared clock'))
         elif not self.started:
             reasons.append((WARN, 'waiting for subscribers'))
         elif self._source == 'none' and not self.arbiter.received:
@@ -681,7 +759,12 @@ class SimulatorNode(Node):
             if self._recent(self._last_clipped_ns, now):
                 reasons.append((OK, 'commands clipped to the actuator limits'))
             if not self.lockstep and self._recent(self._last_behind_ns, now):
-                reasons.append((WARN, 'behind the real-time pace'))
+                reasons.append((WARN, 'behind the shared clock' if self.follow_clock
+                                else 'behind the real-time pace'))
+            if self.follow_clock and now - self._clock_rx_ns > _CLOCK_STALL * 1e9:
+                reasons.append((WARN, 'shared clock stalled'))
+            if self._recent(self._last_jump_ns, now):
+                reasons.append((WARN, 'shared clock jumped back: new episode'))
         if not reasons or all(level == OK for level, _ in reasons) and not self.finished:
             reasons.insert(0, (OK, 'running'))
         level = max(lv for lv, _ in reasons)
@@ -700,6 +783,7 @@ class SimulatorNode(Node):
                 'speed_setpoint': a.speed, 'real_time_factor': self.params['real_time_factor'],
                 'max_lag': f'{self._max_lag_ns * 1e-9:.4f}', 'overruns': self.overruns,
                 'publish_clock': self._clock_pub is not None,
+                'follow_clock': self.follow_clock, 'episodes': self.episodes,
                 'episode_start': f'{self._start_wall:.3f}'}
 
     def _update_health(self, force: bool = False) -> None:

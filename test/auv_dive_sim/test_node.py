@@ -40,6 +40,7 @@ from auv_dive_bringup.processes import NodeProcess, start_node
 NODE = 'auv_dive_simulator'
 STATUS = f'{NODE}: commands'
 MS = 1_000_000
+_NS_S = 1_000_000_000
 
 
 def _params(tmp_path: Path, body: str, name: str = 'sim.yaml', key: str = NODE) -> Path:
@@ -177,6 +178,12 @@ def test_startup_routine_runs_once_whatever_was_queued(ros_env: dict) -> None:
         for _ in range(3):        # callbacks the executor had queued before the cancel
             node._on_start()
         assert node._tick_timer is tick and list(node.timers) == timers and published == [0]
+        # duration applies live until the run has finished, then it is refused.
+        assert node.set_parameters([Parameter('duration', value=5.0)])[0].successful
+        assert node.n_end == 250
+        node._finish(0)
+        res = node.set_parameters([Parameter('duration', value=9.0)])[0]
+        assert not res.successful and 'finished' in res.reason and node.n_end == 250
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
@@ -190,7 +197,9 @@ def test_refuses_invalid_params_file(config_dir: Path, tmp_path: Path, ros_env: 
              ('    actuator_mode: wings\n', 'actuator_mode'),
              ('    initial_eta: [0.0, 0.0, 10.0]\n', 'initial_eta'),
              ('    dfz_gain: 1\n', 'dfz_gain'), ('    speed_limit: -1.0\n', 'speed_limit'),
-             ('    publish_clock: false\n    wait_for_subscribers: ["clock"]\n', 'clock'))
+             ('    publish_clock: false\n    wait_for_subscribers: ["clock"]\n', 'clock'),
+             ('    lockstep: true\n    publish_clock: false\n    use_sim_time: true\n',
+              'lockstep cannot follow'))
     for body, name in cases:
         bad = _params(tmp_path, body, f'bad_{name}.yaml')
         res = subprocess.run(
@@ -432,6 +441,10 @@ def test_free_running_arbitration_clipping_speed_and_health(config_dir: Path, tm
             assert probe.wait_for(lambda: _has(probe, b'\x01', 'commands rejected'), 10)
             assert probe.wait_for(lambda: _val(probe, 'rejected_commands') == '1', 10)
             assert _val(probe, 'speed_setpoint') == '1.54'
+            bad = cv.pitch_torque_to_wrench(1.0, 0.0)
+            bad.header.frame_id = 'map'                 # neither FLU nor FRD: rejected
+            tau_pub.publish(bad)
+            assert probe.wait_for(lambda: _val(probe, 'rejected_commands') == '2', 10)
             speed_pub.publish(Float64(data=2.0))
             assert probe.wait_for(lambda: _val(probe, 'speed_setpoint') == '2.0', 10)
             # All commands stop: ERROR, neutral fins.
@@ -509,6 +522,47 @@ def test_namespaced_vehicles_share_one_absolute_clock(config_dir: Path, tmp_path
         finally:
             assert sim1.stop() == 0, sim1.output()
             assert sim2.stop() == 0, sim2.output()
+
+
+@pytest.mark.ros
+def test_second_vehicle_steps_on_the_shared_clock(config_dir: Path, tmp_path: Path,
+                                                  ros_env: dict) -> None:
+    owner = _params(tmp_path, '    lockstep: false\n', 'owner.yaml', key='/**')
+    follower = _params(tmp_path, '    lockstep: false\n    publish_clock: false\n'
+                                 '    use_sim_time: true\n', 'follower.yaml', key='/**')
+    name = f'auv2/{NODE}: commands'
+    with Probe() as probe:
+        clock = probe.record('/clock', Clock, contract.QOS_CLOCK)
+        odom2 = probe.record('/auv2/odom', Odometry, contract.QOS_STATE)
+        _diag_probe(probe)
+        sim1 = _start(config_dir, tmp_path, ros_env, owner, ns='/auv1', log='sim1.log')
+        sim2 = None
+        try:
+            assert probe.wait_for(lambda: len(clock) > 100, 30), sim1.output()   # t > 2 s
+            sim2 = _start(config_dir, tmp_path, ros_env, follower, ns='/auv2', log='sim2.log')
+            assert probe.wait_for(lambda: len(odom2) > 100, 30), sim2.output()
+            stamps = _stamps(probe, '/auv2/odom')
+            assert stamps[0] >= 2 * _NS_S and stamps[0] % (20 * MS) == 0   # on the clock
+            assert stamps == list(range(stamps[0], stamps[-1] + 1, 20 * MS))
+            last_clock = cv.stamp_to_nanoseconds(clock[-1][1].clock)
+            assert abs(stamps[-1] - last_clock) <= 100 * MS
+            assert _val(probe, 'follow_clock', name) == 'True'
+            # The clock's owner restarts: the follower starts a new episode on it.
+            assert sim1.stop() == 0, sim1.output()
+            assert probe.wait_for(lambda: 'shared clock stalled' in _last(probe, name).message,
+                                  10)
+            n = len(odom2)
+            sim1 = _start(config_dir, tmp_path, ros_env, owner, ns='/auv1', log='sim1b.log')
+            assert probe.wait_for(lambda: len(odom2) > n + 20, 30), sim2.output()
+            again = _stamps(probe, '/auv2/odom')[n:]
+            assert again[0] < 2 * _NS_S
+            assert again == list(range(again[0], again[-1] + 1, 20 * MS))
+            assert probe.wait_for(lambda: _val(probe, 'episodes', name) == '2', 10)
+            assert _has(probe, b'\x01', 'shared clock jumped back: new episode', name)
+        finally:
+            assert sim1.stop() == 0, sim1.output()
+            if sim2 is not None:
+                assert sim2.stop() == 0, sim2.output()
 
 
 @pytest.mark.ros
