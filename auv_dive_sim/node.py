@@ -20,7 +20,8 @@ fin commands expire after ``command_timeout`` (the speed set-point holds); see
   on diagnostics; the run goes on at real-time pace until commands return.
 * Free-running: period ``k`` is due at ``t0 + k control_period / real_time_factor`` on the
   steady clock (drift-free deadlines, not a periodic timer that accumulates lag); a late
-  tick catches up, a lag beyond ``_MAX_LAG_PERIODS`` is dropped and reported.
+  tick catches up (bounded per callback), a lag beyond ``_MAX_LAG`` s is dropped and
+  reported.
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ import dataclasses
 import math
 import sys
 import time
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
@@ -63,8 +64,11 @@ _NS = 1_000_000_000
 COVARIANCE_FLOOR = 1e-9
 #: a rejected / ignored / clipped command keeps its reason on diagnostics this long, s
 REPORT_HOLD = 2.0
-#: free-running: a lag beyond this many periods is dropped (reported), not caught up
-_MAX_LAG_PERIODS = 25
+#: free-running: periods run per timer callback at most while catching up (the executor
+#: gets to the commands in between); clock following: a larger jump is integrated at once
+_MAX_CATCHUP = 25
+#: free-running: a lag beyond this (wall s) is dropped and reported, not caught up
+_MAX_LAG = 5.0
 #: follow mode: no shared clock message for this long (steady s) is reported as stalled
 _CLOCK_STALL = 1.0
 #: free-running: a tick this many periods late is reported as behind the pace
@@ -346,6 +350,7 @@ class SimulatorNode(Node):
         self._k0 = 0                           # ... and the period it counts from
         self._max_lag_ns = 0
         self._pace_ns = self.period_ns / p['real_time_factor']
+        self._catchup = _MAX_CATCHUP
         self._last_behind_ns: int | None = None
         self._start_wall = time.time()
         self._start_mono = time.monotonic()
@@ -375,11 +380,12 @@ class SimulatorNode(Node):
         if unknown:
             msg = f'wait_for_subscribers: the simulator publishes no {unknown}'
             raise StartupError(msg)
-        self.create_subscription(WrenchStamped, contract.CMD_PITCH_TORQUE, self._on_torque,
+        self.create_subscription(WrenchStamped, contract.CMD_PITCH_TORQUE,
+                                 self._guard(self._on_torque), contract.QOS_COMMAND)
+        self.create_subscription(JointState, contract.CMD_FINS, self._guard(self._on_fins),
                                  contract.QOS_COMMAND)
-        self.create_subscription(JointState, contract.CMD_FINS, self._on_fins,
+        self.create_subscription(Float64, contract.CMD_SPEED, self._guard(self._on_speed),
                                  contract.QOS_COMMAND)
-        self.create_subscription(Float64, contract.CMD_SPEED, self._on_speed, contract.QOS_COMMAND)
         # Not publishing /clock under use_sim_time: step on the shared clock (its owner's).
         self.follow_clock = (self._clock_pub is None
                              and bool(self.get_parameter('use_sim_time').value))
@@ -393,18 +399,40 @@ class SimulatorNode(Node):
         self._last_jump_ns: int | None = None
         self._clock_rx_ns = 0
         if self.follow_clock:
-            self.create_subscription(ClockMsg, contract.CLOCK, self._on_clock,
+            self.create_subscription(ClockMsg, contract.CLOCK, self._guard(self._on_clock),
                                      contract.QOS_CLOCK)
-        self._start_timer: Any = self.create_timer(0.01, self._on_start, clock=self._steady)
+        self._start_timer: Any = self.create_timer(0.01, self._guard(self._on_start),
+                                                   clock=self._steady)
         self._tick_timer: Any = None
         self._watch_timer: Any = None
         self._make_watchdog(p['command_timeout'])
-        self.create_timer(1.0, self._heartbeat, clock=self._steady)
+        self.create_timer(1.0, self._guard(self._heartbeat), clock=self._steady)
         self._update_health(force=True)
         self.get_logger().info(
             f'{"lockstep" if self.lockstep else "free-running"}, control period '
             f'{self.period} s, dt {self.config.dt} s, actuator {self.config.actuator_mode}, '
             f'{"publishing" if self._clock_pub else "not publishing"} {contract.CLOCK}')
+
+    def _guard(self, callback: Callable[..., None]) -> Callable[..., None]:
+        """
+        Wrap a callback so a shutdown arriving in the middle of it ends quietly.
+
+        SIGINT / SIGTERM shut the context down from the signal handler, possibly while a
+        callback publishes; rclpy then raises from ``publish`` (or the KeyboardInterrupt
+        of SIGINT surfaces inside the callback) and the executor would log FATAL and a
+        traceback. Here the interrupt completes ``done`` (the spin loop ends, exit 0) and
+        an error after shutdown is dropped; any other error propagates.
+        """
+        def run(*args: Any) -> None:
+            try:
+                callback(*args)
+            except KeyboardInterrupt:
+                if not self.done.done():
+                    self.done.set_result(self.exit_code)
+            except Exception:
+                if self.context.ok():
+                    raise
+        return run
 
     # -- parameters -------------------------------------------------------------------
     def _sim_config(self, values: Mapping[str, Any]) -> SimConfig:
@@ -447,7 +475,8 @@ class SimulatorNode(Node):
         if self._watch_timer is not None:
             self.destroy_timer(self._watch_timer)
         watch = min(0.05, command_timeout / 5.0, self.period)
-        self._watch_timer = self.create_timer(watch, self._on_watchdog, clock=self._steady)
+        self._watch_timer = self.create_timer(watch, self._guard(self._on_watchdog),
+                                              clock=self._steady)
 
     # -- commands ---------------------------------------------------------------------
     def _accept(self, stamp: Any) -> bool:
@@ -566,7 +595,7 @@ class SimulatorNode(Node):
             self._update_health()
             return
         behind = (ns - self._episode_t0_ns) // self.period_ns - self.k
-        if behind > _MAX_LAG_PERIODS:
+        if behind > _MAX_CATCHUP:
             # A clock jump forward: integrate the gap at once, publish its last state.
             skip = behind - 1
             if self.n_end is not None:
@@ -595,8 +624,10 @@ class SimulatorNode(Node):
         if self._tick_timer is not None:
             self._tick_timer.cancel()
             self.destroy_timer(self._tick_timer)
-        self._tick_timer = self.create_timer(max(self._pace_ns * 1e-9, _MIN_TIMER_PERIOD),
-                                             self._on_tick, clock=self._steady)
+        timer_period = max(self._pace_ns * 1e-9, _MIN_TIMER_PERIOD)
+        self._catchup = max(_MAX_CATCHUP, 2 * math.ceil(timer_period * 1e9 / self._pace_ns))
+        self._tick_timer = self.create_timer(timer_period, self._guard(self._on_tick),
+                                             clock=self._steady)
 
     def _on_tick(self) -> None:
         """Free-running: run every period whose deadline has passed (deadline-driven)."""
@@ -607,20 +638,20 @@ class SimulatorNode(Node):
         behind = due - self.k
         if behind <= 0:
             return
-        if behind > _MAX_LAG_PERIODS:
-            # Too far behind to catch up without a burst: drop the lag, report it.
+        lag = int(now - (self._t0_ns + (self.k + 1 - self._k0) * self._pace_ns))
+        if lag > _MAX_LAG * 1e9:
+            # Stalled for seconds (suspended?): catching up would be a burst; drop the lag.
             self.overruns += 1
             self.get_logger().warning(
-                f'free-running: {behind} periods behind the real-time pace; lag dropped',
+                f'free-running: {lag * 1e-9:.1f} s behind the real-time pace; lag dropped',
                 throttle_duration_sec=5.0)
             self._t0_ns, self._k0 = now, self.k + 1
-            self._last_behind_ns = now
             behind = 1
-        lag = int(now - (self._t0_ns + (self.k + 1 - self._k0) * self._pace_ns))
         self._max_lag_ns = max(self._max_lag_ns, lag)
         if lag > _BEHIND_PERIODS * self._pace_ns:
             self._last_behind_ns = now
-        self._run_periods(behind)
+        # Catch up, a bounded number per callback; the timer calls again within one pace.
+        self._run_periods(min(behind, self._catchup))
 
     def _run_periods(self, n: int) -> None:
         """Free-running: integrate ``n`` periods with the arbitrated commands."""

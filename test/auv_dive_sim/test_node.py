@@ -378,7 +378,7 @@ def test_free_running_pace_exact_and_live_rtf(config_dir: Path, tmp_path: Path,
             assert stamps == [k * 20 * MS for k in range(len(stamps))]
         finally:
             assert proc.stop() == 0, proc.output()
-    assert 'Traceback' not in proc.output()
+    assert 'Traceback' not in proc.output() and 'FATAL' not in proc.output()
 
 
 @pytest.mark.ros
@@ -637,7 +637,7 @@ def _restart_round(probe: Probe, odom: list, start, sig: int, seen: set) -> None
             proc.proc.send_signal(sig)
             assert proc.wait(20) == 0, proc.output()
             proc.stop()
-            assert 'Traceback' not in proc.output()
+            assert 'Traceback' not in proc.output() and 'FATAL' not in proc.output()
 
 
 @pytest.mark.ros
