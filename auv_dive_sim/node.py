@@ -75,8 +75,10 @@ _CLOCK_STALL = 1.0
 _BEHIND_PERIODS = 5
 #: free-running timers never fire faster than this (a high real_time_factor catches up)
 _MIN_TIMER_PERIOD = 0.001
-#: name of the ideal-torque limit (a SimConfig field once the plant has it)
+#: names of the ideal-torque and speed set-point limits: SimConfig fields once the plant
+#: has them (then declared from SimConfig), else declared here with the same meaning
 _TORQUE_LIMIT = 'torque_limit'
+_SPEED_MAX = 'speed_max'
 
 # Ranges and units of the SimConfig fields (the core re-checks them in SimConfig).
 _SIM_RANGES: dict[str, tuple[float, float, str, bool]] = {
@@ -92,9 +94,8 @@ _SIM_RANGES: dict[str, tuple[float, float, str, bool]] = {
     'dfz_gain': (-math.inf, math.inf, '1/s', False),
     'noise_seed': (0, 2**31 - 1, '', False),
     _TORQUE_LIMIT: (0.0, math.inf, 'N m', True),
+    _SPEED_MAX: (0.0, 5.0, 'm/s', True),
 }
-
-_PLANT_HAS_TORQUE_LIMIT = _TORQUE_LIMIT in SimConfig.field_names()
 
 NODE_PARAMS = (
     NodeParam('lockstep', False, bool, 'advance one control period only after the command '
@@ -116,14 +117,16 @@ NODE_PARAMS = (
               0.0, 3600.0, 's'),
     NodeParam('publish_clock', True, bool, 'publish /clock (false: another simulator or an '
               'external source owns the shared clock)', read_only=True),
-    NodeParam('speed_limit', 2.5, float, 'cmd/speed outside [-speed_limit, speed_limit] is '
-              'rejected (the set-point is kept)', 0.0, 5.0, 'm/s', True),
     NodeParam('hardware_id', '', str, "REP 107 hardware_id on /diagnostics ('' = the "
               "node's name with its namespace, e.g. auv1/auv_dive_simulator)",
               read_only=True),
-) + (() if _PLANT_HAS_TORQUE_LIMIT else (
-    NodeParam(_TORQUE_LIMIT, 10.0, float, 'ideal actuator: |pitch torque| limit; larger '
-              'commands are clipped and reported', 0.0, 1e6, 'N m', True, read_only=True),))
+) + tuple(spec for spec in (
+    NodeParam(_TORQUE_LIMIT, 100.0, float, 'ideal-torque actuator limit (both directions); '
+              'a larger command is clipped and reported', 0.0, math.inf, 'N m', True,
+              read_only=True),
+    NodeParam(_SPEED_MAX, 2.5, float, 'largest surge speed set-point (both directions); '
+              'cmd/speed beyond it is rejected', 0.0, 5.0, 'm/s', True, read_only=True),
+) if spec.name not in SimConfig.field_names())
 
 
 def sim_param_specs() -> tuple[NodeParam, ...]:
@@ -185,15 +188,15 @@ class CommandArbiter:
     that, else it goes neutral (source ``'none'``). The rudder follows a fresh direct
     angle, else 0. Out-of-range values are clipped (fin angles to ``fin_limit`` rad, an
     ideal torque to ``torque_limit`` N m) and counted; ``cmd/speed`` outside
-    ``[-speed_limit, speed_limit]`` m/s or non-finite is rejected (the set-point stays).
+    ``[-speed_max, speed_max]`` m/s or non-finite is rejected (the set-point stays).
     """
 
     def __init__(self, timeout_ns: int, fin_limit: float, torque_limit: float | None,
-                 speed_limit: float, speed: float) -> None:
+                 speed_max: float, speed: float) -> None:
         self.timeout_ns = timeout_ns
         self.fin_limit = fin_limit
         self.torque_limit = torque_limit
-        self.speed_limit = speed_limit
+        self.speed_max = speed_max
         self.speed = speed
         self.torque: Held | None = None
         self.stern: Held | None = None
@@ -228,9 +231,9 @@ class CommandArbiter:
 
     def on_speed(self, speed: float) -> str | None:
         """Take a surge set-point (m/s); return why it was rejected, or None."""
-        if not math.isfinite(speed) or abs(speed) > self.speed_limit:
+        if not math.isfinite(speed) or abs(speed) > self.speed_max:
             self.rejected += 1
-            return (f'cmd/speed must be finite and within +-{self.speed_limit} m/s, '
+            return (f'cmd/speed must be finite and within +-{self.speed_max} m/s, '
                     f'got {speed}')
         self.speed = float(speed)
         self.speed_commands += 1
@@ -330,7 +333,7 @@ class SimulatorNode(Node):
         self.status_name = f'{fqn.lstrip("/")}: commands'
         torque_limit = (p[_TORQUE_LIMIT] if self.config.actuator_mode == 'ideal' else None)
         self.arbiter = CommandArbiter(round(p['command_timeout'] * 1e9), self.config.fin_limit,
-                                      torque_limit, p['speed_limit'], self.config.speed)
+                                      torque_limit, p[_SPEED_MAX], self.config.speed)
         # Run state.
         self.started = False
         self.finished = False
@@ -463,7 +466,6 @@ class SimulatorNode(Node):
             raise ValueError(msg)
         self.n_end = self._n_end(values['duration'])
         self.arbiter.timeout_ns = round(values['command_timeout'] * 1e9)
-        self.arbiter.speed_limit = values['speed_limit']
         if values['command_timeout'] != old['command_timeout']:
             self._make_watchdog(values['command_timeout'])
         if values['real_time_factor'] != old['real_time_factor'] and self._tick_timer:

@@ -93,7 +93,7 @@ def _diag_probe(probe: Probe) -> list:
 
 def test_arbiter_fins_expire_per_joint_then_torque_then_neutral() -> None:
     arb = CommandArbiter(timeout_ns=500 * MS, fin_limit=0.25, torque_limit=3.0,
-                         speed_limit=2.5, speed=1.54)
+                         speed_max=2.5, speed=1.54)
     cmd = arb.arbitrate(0)
     assert (cmd.stern_source, cmd.rudder_source) == ('none', 'none')
     assert cmd.command.pitch_torque is None and cmd.command.stern_plane is None
@@ -196,7 +196,7 @@ def test_refuses_invalid_params_file(config_dir: Path, tmp_path: Path, ros_env: 
     cases = (('    dt: -0.01\n', 'dt'), ('    control_period: 0.015\n', 'control_period'),
              ('    actuator_mode: wings\n', 'actuator_mode'),
              ('    initial_eta: [0.0, 0.0, 10.0]\n', 'initial_eta'),
-             ('    dfz_gain: 1\n', 'dfz_gain'), ('    speed_limit: -1.0\n', 'speed_limit'),
+             ('    dfz_gain: 1\n', 'dfz_gain'), ('    speed_max: -1.0\n', 'speed_max'),
              ('    publish_clock: false\n    wait_for_subscribers: ["clock"]\n', 'clock'),
              ('    lockstep: true\n    publish_clock: false\n    use_sim_time: true\n',
               'lockstep cannot follow'))
@@ -308,7 +308,8 @@ def test_lockstep_health_reasons_and_timeout(config_dir: Path, tmp_path: Path,
             res = probe.set_parameters(NODE, {'command_timeout': -1.0})
             assert not res[0].successful
             assert probe.get_parameters(NODE, ['command_timeout']) == [0.3]
-            for name, value in (('dt', 0.05), ('lockstep', False), ('publish_clock', False)):
+            for name, value in (('dt', 0.05), ('lockstep', False), ('publish_clock', False),
+                                ('speed_max', 2.0), ('torque_limit', 5.0)):
                 assert not probe.set_parameters(NODE, {name: value})[0].successful, name
             # A stale-stamped command is ignored and reported.
             old = cv.pitch_torque_to_wrench(1.0, 0.0)
