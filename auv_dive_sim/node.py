@@ -468,7 +468,8 @@ class SimulatorNode(Node):
         self.arbiter.timeout_ns = round(values['command_timeout'] * 1e9)
         if values['command_timeout'] != old['command_timeout']:
             self._make_watchdog(values['command_timeout'])
-        if values['real_time_factor'] != old['real_time_factor'] and self._tick_timer:
+        if (values['real_time_factor'] != old['real_time_factor']
+                and self._tick_timer is not None):
             self._start_pace(values['real_time_factor'])
 
     def _make_watchdog(self, command_timeout: float) -> None:

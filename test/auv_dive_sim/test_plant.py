@@ -26,7 +26,7 @@ def test_simulator_yaml_is_the_defaults():
     cfg = SimConfig.from_yaml(config_path('simulator.yaml'))
     assert cfg == SimConfig()
     assert set(yaml.safe_load(config_path('simulator.yaml').read_text())
-               ['auv_dive_simulator']['ros__parameters']) == set(SimConfig.field_names())
+               ['/**']['ros__parameters']) == set(SimConfig.field_names())
     assert cfg.load_vehicle() == load_params()
 
 
