@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 import sys
 import time
 from typing import Any, Callable, Mapping, NamedTuple
@@ -411,6 +412,8 @@ class SimulatorNode(Node):
         self._make_watchdog(p['command_timeout'])
         self.create_timer(1.0, self._guard(self._heartbeat), clock=self._steady)
         self._update_health(force=True)
+        global _node_built
+        _node_built = True
         self.get_logger().info(
             f'{"lockstep" if self.lockstep else "free-running"}, control period '
             f'{self.period} s, dt {self.config.dt} s, actuator {self.config.actuator_mode}, '
@@ -839,8 +842,25 @@ class SimulatorNode(Node):
         self._diag_pub.publish(cv.diagnostic_array(self.plant.t, [st]))
 
 
+_node_built = False     # set once a SimulatorNode exists: rclpy then owns SIGINT
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    """
+    Python-level SIGINT handler, installed before ``rclpy.init``.
+
+    rclpy's own handler shuts the context down (the spin loop then ends, exit 0) and chains
+    to this one. Python's default would then raise KeyboardInterrupt wherever the main
+    thread happens to be, even inside a callback (the executor logs FATAL and a traceback);
+    here the interrupt is raised only before the node exists.
+    """
+    if not _node_built:
+        raise KeyboardInterrupt
+
+
 def main(args: list[str] | None = None) -> None:
     """Entry point: ``python -m auv_dive_sim.node --ros-args --params-file f.yaml``."""
+    signal.signal(signal.SIGINT, _on_sigint)
     sys.exit(run_node(SimulatorNode, args))
 
 

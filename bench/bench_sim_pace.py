@@ -27,8 +27,24 @@ from auv_dive_ros import conversions as cv  # noqa: E402
 from ros_domain import DomainLease  # noqa: E402
 
 
-def measure(seconds: float, rtf: float, log: Path) -> tuple[float, int, int, float]:
-    """Return (measured rtf, states received, stamps not in sequence, max gap s)."""
+def envelope_rate(rx: np.ndarray, st: np.ndarray) -> float:
+    """
+    Sim s per wall s between the least-delayed states of the window's first and last fifth.
+
+    Receive latency only ever adds delay, so the state with the smallest
+    ``receive time - stamp / rate`` in each part marks the send time best.
+    """
+    rough = (st[-1] - st[0]) / (rx[-1] - rx[0])
+    fifth = max(1, len(rx) // 5)
+    lag = rx - st / rough
+    i = int(np.argmin(lag[:fifth]))
+    j = len(rx) - fifth + int(np.argmin(lag[-fifth:]))
+    return float((st[j] - st[i]) / (rx[j] - rx[i]))
+
+
+def measure(seconds: float, rtf: float,
+            log: Path) -> tuple[float, float, int, int, float]:
+    """Return (rtf least squares, rtf envelope, states, stamps out of sequence, max gap s)."""
     from ros_probe import Probe   # after ROS_DOMAIN_ID is set
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')])
@@ -55,10 +71,11 @@ def measure(seconds: float, rtf: float, log: Path) -> tuple[float, int, int, flo
            if t0 + 1.0 <= rx <= t0 + 1.0 + seconds]
     rx, st = np.array(pts).T
     slope = float(np.polyfit(rx - rx[0], st - st[0], 1)[0])
+    envelope = envelope_rate(rx, st)
     stamps = [cv.stamp_to_nanoseconds(m.header.stamp) for _, m in odom]
     period = stamps[1] - stamps[0]
     bad = sum(1 for a, b in zip(stamps, stamps[1:]) if b - a != period)
-    return slope, len(pts), bad, float(np.max(np.diff(rx)))
+    return slope, envelope, len(pts), bad, float(np.max(np.diff(rx)))
 
 
 def main() -> int:
@@ -72,13 +89,15 @@ def main() -> int:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         log = Path(os.environ.get('TMPDIR', '/tmp')) / f'bench_sim_pace_{os.getpid()}.log'
         t_wall = time.monotonic()
-        rate, n, bad, gap = measure(args.seconds, args.rtf, log)
+        rate, envelope, n, bad, gap = measure(args.seconds, args.rtf, log)
     err = (rate / args.rtf - 1.0) * 100.0
-    print(f'free-running pace over {args.seconds:.0f} s wall ({n} states): measured '
-          f'real-time factor {rate:.5f} for {args.rtf:g}, error {err:+.3f} % '
-          f'(limit 2 %); stamps out of sequence {bad}; largest receive gap {gap * 1e3:.1f} ms '
+    err_env = (envelope / args.rtf - 1.0) * 100.0
+    print(f'free-running pace over {args.seconds:.0f} s wall ({n} states) at real_time_factor '
+          f'{args.rtf:g}: least squares {rate:.5f} (error {err:+.3f} %), least-delayed '
+          f'states {envelope:.5f} (error {err_env:+.3f} %), limit 2 %; stamps out of '
+          f'sequence {bad}; largest receive gap {gap * 1e3:.1f} ms '
           f'[{time.monotonic() - t_wall:.0f} s total]')
-    return 0 if abs(err) < 2.0 and bad == 0 else 1
+    return 0 if abs(err_env) < 2.0 and bad == 0 else 1
 
 
 if __name__ == '__main__':

@@ -349,11 +349,22 @@ def test_direct_fin_command_wins(config_dir: Path, tmp_path: Path, ros_env: dict
 # -- DDS: free-running -------------------------------------------------------------------
 
 def _pace(records: list, t_from: float, t_to: float) -> tuple[float, int]:
-    """Least-squares slope of sim stamp against receive time (sim s per wall s)."""
-    pts = [(rx, cv.stamp_to_seconds(m.header.stamp)) for rx, m in records
-           if t_from <= rx <= t_to]
-    rx, st = np.array(pts).T
-    return float(np.polyfit(rx - rx[0], st - st[0], 1)[0]), len(pts)
+    """
+    Sim seconds per wall second of the states received in [t_from, t_to] (wall s).
+
+    Latency only ever delays a receive, so the least-delayed state of the first and of the
+    last fifth of the window (smallest ``receive time - stamp / rate``) mark the send
+    times; a probe stalled by the machine's load then does not bias the figure.
+    """
+    pts = np.array([(rx, cv.stamp_to_seconds(m.header.stamp)) for rx, m in records
+                    if t_from <= rx <= t_to])
+    rx, st = pts.T
+    rough = (st[-1] - st[0]) / (rx[-1] - rx[0])
+    fifth = max(1, len(pts) // 5)
+    lag = rx - st / rough
+    i = int(np.argmin(lag[:fifth]))
+    j = len(pts) - fifth + int(np.argmin(lag[-fifth:]))
+    return float((st[j] - st[i]) / (rx[j] - rx[i])), len(pts)
 
 
 @pytest.mark.ros
@@ -368,12 +379,14 @@ def test_free_running_pace_exact_and_live_rtf(config_dir: Path, tmp_path: Path,
             t0 = odom[0][0]
             assert probe.wait_for(lambda: odom[-1][0] - t0 > 15.0, 60)
             rate, n = _pace(list(odom), t0 + 0.5, t0 + 15.0)
-            assert rate == pytest.approx(1.0, rel=0.02), (rate, n)
+            print(f"pace at 1.0: {rate:.5f} ({n} states)")
+            assert rate == pytest.approx(1.0, rel=0.02), (rate, n, proc.output()[-800:])
             assert probe.set_parameters(NODE, {'real_time_factor': 2.5})[0].successful
             t1 = odom[-1][0]
-            assert probe.wait_for(lambda: odom[-1][0] - t1 > 8.0, 60)
-            rate2, n2 = _pace(list(odom), t1 + 0.5, t1 + 8.0)
-            assert rate2 == pytest.approx(2.5, rel=0.02), (rate2, n2)
+            assert probe.wait_for(lambda: odom[-1][0] - t1 > 8.5, 60)
+            rate2, n2 = _pace(list(odom), t1 + 1.0, t1 + 8.0)
+            print(f"pace at 2.5: {rate2:.5f} ({n2} states)")
+            assert rate2 == pytest.approx(2.5, rel=0.02), (rate2, n2, proc.output()[-800:])
             # Start-up once, one state per period: every stamp once, none skipped.
             stamps = _stamps(probe)
             assert stamps == [k * 20 * MS for k in range(len(stamps))]
