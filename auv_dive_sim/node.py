@@ -65,9 +65,13 @@ _NS = 1_000_000_000
 COVARIANCE_FLOOR = 1e-9
 #: a rejected / ignored / clipped command keeps its reason on diagnostics this long, s
 REPORT_HOLD = 2.0
-#: free-running: periods run per timer callback at most while catching up (the executor
-#: gets to the commands in between); clock following: a larger jump is integrated at once
-_MAX_CATCHUP = 25
+#: free-running: periods run per timer callback at most while catching up, so a late
+#: simulator recovers at twice the pace instead of in a burst (a free-running controller
+#: keeps answering the states, its commands stay within one period of them)
+_MAX_CATCHUP = 2
+#: clock following: a jump of the shared clock beyond this many periods is integrated at
+#: once, only its last state published
+_CLOCK_JUMP = 25
 #: free-running: a lag beyond this (wall s) is dropped and reported, not caught up
 _MAX_LAG = 5.0
 #: follow mode: no shared clock message for this long (steady s) is reported as stalled
@@ -601,7 +605,7 @@ class SimulatorNode(Node):
             self._update_health()
             return
         behind = (ns - self._episode_t0_ns) // self.period_ns - self.k
-        if behind > _MAX_CATCHUP:
+        if behind > _CLOCK_JUMP:
             # A clock jump forward: integrate the gap at once, publish its last state.
             skip = behind - 1
             if self.n_end is not None:
@@ -656,7 +660,7 @@ class SimulatorNode(Node):
         self._max_lag_ns = max(self._max_lag_ns, lag)
         if lag > _BEHIND_PERIODS * self._pace_ns:
             self._last_behind_ns = now
-        # Catch up, a bounded number per callback; the timer calls again within one pace.
+        # Catch up, two periods per callback at most; the timer calls again within a pace.
         self._run_periods(min(behind, self._catchup))
 
     def _run_periods(self, n: int) -> None:
