@@ -208,8 +208,10 @@ def simulator_parameters(bag: Bag) -> dict[str, Any]:
         return {}
     try:
         data = yaml.safe_load(text) or {}
-        section = data.get(SIMULATOR_NODE, data.get('/' + SIMULATOR_NODE, {}))
-        return dict(section.get('ros__parameters', {}))
+        out: dict[str, Any] = {}
+        for key in ('/**', SIMULATOR_NODE, '/' + SIMULATOR_NODE):   # bring-up keys '/**'
+            out.update((data.get(key) or {}).get('ros__parameters', {}))
+        return out
     except (yaml.YAMLError, AttributeError) as exc:
         msg = f'embedded simulator parameters: {exc}'
         raise ReplayError(msg) from exc

@@ -1,5 +1,6 @@
 """
-Declare ROS parameters from a schema, with descriptors and an on-set validator.
+Declare ROS parameters from a schema, with descriptors and an on-set validator; check
+the node's params files.
 
 A schema is a sequence of specs with the attributes of
 ``auv_dive_control.params.ParamSpec`` (``name, default, type, description, min, max,
@@ -7,20 +8,45 @@ unit, min_exclusive, choices, length, read_only``); :class:`NodeParam` is the sa
 for node-level parameters. The validator callback is registered *before* declaring, so
 values from ``--params-file`` are checked too (ROS calls it once per parameter while
 declaring; cross-parameter checks run after every parameter is declared).
+
+Params files (``--params-file``), checked by the node itself because rcl does not:
+
+* before rclpy starts (:meth:`CommandLine.check_files`): a missing, unreadable or
+  malformed file is one line naming the file (rcl raises an ``RCLError`` traceback);
+* while declaring (:class:`ParameterSet`): every value in every file that applies to the
+  node is checked against the schema, type included, so a bad value is refused naming
+  the file. rcl merges the files and silently *drops* a later value whose type differs
+  from an earlier one for the same key (``k: 0.5`` then ``k: abc`` runs on 0.5), and an
+  int written for a double (``2`` for ``2.0``) is refused with "write 2.0";
+* a section keyed by the plain node name (``auv_dive_controller:``) applies only to a
+  node in the root namespace; under ``__ns:=/auv1`` ROS ignores it silently and the node
+  runs on defaults. If a file has such a section and nothing else of the file applies,
+  the node refuses to start and says to key it ``/**:`` (or ``/**/name:``).
+
+Precedence (rcl): the files in order, then ``-p``; for the same parameter the later
+argument wins, whether ``--params-file`` or ``-p``.
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import re
 import sys
-from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
+import yaml
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ['NodeParam', 'descriptor', 'check_value', 'ParameterSet', 'undeclared_overrides']
+__all__ = ['NodeParam', 'descriptor', 'check_value', 'ParameterSet', 'undeclared_overrides',
+           'ParamsFileError', 'CommandLine', 'ParamsSection', 'read_params_file',
+           'key_matches', 'command_line', 'check_file_value', 'write_params_file',
+           'params_yaml', 'yaml_value', 'yaml_key']
 
 _BIG = sys.float_info.max
 
@@ -129,12 +155,15 @@ class ParameterSet:
         self._on_change = on_change
         self._declaring = True
         self.values: dict[str, Any] = {}
+        if _ACTIVE:
+            # The node's own params files, checked before ROS applies them (see above).
+            _ACTIVE[-1].check_node(node.get_fully_qualified_name(), specs)
         node.add_on_set_parameters_callback(self._on_set)
         for spec in specs:
             default = list(spec.default) if spec.type in (list, tuple) else spec.default
             node.declare_parameter(spec.name, default, descriptor(spec))
         self._declaring = False
-        self.values = {n: _plain(node.get_parameter(n).value) for n in self._specs}
+        self.values = {n: _plain(_get(node, n)) for n in self._specs}
         if self._check_all is not None:
             err = self._check_all(dict(self.values))
             if err:
@@ -173,6 +202,16 @@ class ParameterSet:
         return dict(self.values)
 
 
+def _get(node: Node, name: str) -> Any:
+    try:
+        return node.get_parameter(name).value
+    except ParameterUninitializedException as exc:
+        # An empty list ([]) from -p or a file has no type in ROS: the value is unset.
+        msg = (f"parameter {name} has no value (an empty list [] has no type in ROS; "
+               "write [''] for an empty string list)")
+        raise ValueError(msg) from exc
+
+
 def _plain(value: Any) -> Any:
     """ROS array values -> Python lists."""
     if hasattr(value, 'tolist'):
@@ -187,3 +226,290 @@ def undeclared_overrides(node: Node) -> list[str]:
     overrides = getattr(node, '_parameter_overrides', {})
     return sorted(n for n in overrides
                   if not node.has_parameter(n) and not n.startswith('qos_overrides.'))
+
+
+# --- params files -----------------------------------------------------------------------
+
+class ParamsFileError(ValueError):
+    """A params file that cannot be used: missing, malformed, a bad value, or ignored."""
+
+
+@dataclass(frozen=True)
+class ParamsSection:
+    """One node section of a params file: its key and its flattened parameters."""
+
+    path: str
+    key: str                        # as written: '/**', 'auv_dive_controller', '/ns/name'
+    values: Mapping[str, Any]       # dotted name -> value (nested mappings flattened)
+
+
+def _flatten(prefix: str, tree: Mapping[Any, Any], out: dict[str, Any]) -> None:
+    for k, v in tree.items():
+        name = f'{prefix}{k}'
+        if isinstance(v, Mapping):
+            _flatten(name + '.', v, out)
+        else:
+            out[name] = v
+
+
+def read_params_file(path: str | Path) -> tuple[ParamsSection, ...]:
+    """
+    Read a ROS 2 params file into its node sections; ParamsFileError (one line) if bad.
+
+    The layout rcl accepts: a mapping of node keys, each holding exactly one
+    ``ros__parameters`` mapping (nested mappings are dotted names); an empty file has no
+    sections.
+    """
+    text_path = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        msg = f'params file {text_path}: cannot read it ({exc.strerror or exc})'
+        raise ParamsFileError(msg) from exc
+    try:
+        tree = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark is not None else ''
+        problem = getattr(exc, 'problem', None) or type(exc).__name__
+        msg = f'params file {text_path}: not valid YAML{where}: {problem}'
+        raise ParamsFileError(msg) from exc
+    if tree is None:
+        return ()
+    if not isinstance(tree, Mapping):
+        msg = (f'params file {text_path}: must be a mapping of node names '
+               f'(e.g. "/**:" then "ros__parameters:"), got a {type(tree).__name__}')
+        raise ParamsFileError(msg)
+    sections = []
+    for key, body in tree.items():
+        if (not isinstance(body, Mapping) or set(body) != {'ros__parameters'}
+                or not isinstance(body['ros__parameters'], (Mapping, type(None)))):
+            msg = (f'params file {text_path}: section {key!r} must hold exactly one '
+                   "'ros__parameters:' mapping")
+            raise ParamsFileError(msg)
+        values: dict[str, Any] = {}
+        _flatten('', body['ros__parameters'] or {}, values)
+        sections.append(ParamsSection(text_path, str(key), values))
+    return tuple(sections)
+
+
+def _key_regex(key: str) -> re.Pattern[str]:
+    pattern = key if key.startswith('/') else '/' + key
+    parts = []
+    for token in pattern.split('/')[1:]:
+        if token == '**':
+            parts.append('(?:/[^/]+)*')
+        elif token == '*':
+            parts.append('/[^/]+')
+        else:
+            parts.append('/' + re.escape(token))
+    return re.compile(''.join(parts))
+
+
+def key_matches(key: str, fqn: str) -> bool:
+    """
+    True when a params-file node key applies to the node ``fqn`` ('/auv1/name').
+
+    rcl's rules: a key without a leading slash is rooted (``name`` = ``/name``), ``*``
+    is one name token, ``**`` any number of tokens (``/**`` = every node).
+    """
+    return _key_regex(key).fullmatch(fqn) is not None
+
+
+def _yaml_type(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'bool'
+    if isinstance(value, int):
+        return 'integer'
+    if isinstance(value, float):
+        return 'double'
+    if isinstance(value, str):
+        return 'string'
+    if isinstance(value, list):
+        return 'array'
+    return type(value).__name__
+
+
+_FLOAT_TEXT = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?')
+
+
+def check_file_value(spec: Any, value: Any) -> str | None:
+    """
+    Error text if a params-file value does not fit ``spec`` (type as ROS types it, then
+    range / choices), else None.
+    """
+    kind = spec.type
+    got = _yaml_type(value)
+    if (kind is float and got == 'string' and _FLOAT_TEXT.fullmatch(value.strip())
+            and any(c in value for c in '.eE')):
+        got, value = 'double', float(value)    # '1e-05': YAML 1.1 text, a double for rcl
+    if kind is float:
+        if got == 'integer':
+            return f'{spec.name} is a double: write {value}.0, not {value}'
+        if got != 'double':
+            return f'{spec.name} must be a double, got {got} {value!r}'
+    elif kind is int:
+        if got != 'integer':
+            return f'{spec.name} must be an integer, got {got} {value!r}'
+    elif kind is bool:
+        if got != 'bool':
+            return f'{spec.name} must be true or false, got {got} {value!r}'
+    elif kind is str:
+        if got != 'string':
+            return f'{spec.name} must be a string, got {got} {value!r}'
+    elif kind is list:
+        if got != 'array' or not all(_yaml_type(v) == 'double' for v in value):
+            ints = got == 'array' and all(_yaml_type(v) in ('double', 'integer') for v in value)
+            hint = ' (write every element with a decimal point, e.g. 0.0)' if ints else ''
+            return f'{spec.name} must be a list of doubles{hint}, got {value!r}'
+    elif kind is tuple:
+        if got != 'array' or not all(_yaml_type(v) == 'string' for v in value):
+            return f'{spec.name} must be a list of strings, got {value!r}'
+    return check_value(spec, value)
+
+
+@dataclass
+class CommandLine:
+    """The ROS arguments of a node process that matter for its parameters."""
+
+    params_files: list[str] = field(default_factory=list)
+    namespace: str | None = None        # from -r __ns:=
+    node_name: str | None = None        # from -r __node:= (or -r name:__node:=)
+    _cache: dict[str, tuple[ParamsSection, ...]] = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def parse(cls, argv: Sequence[str]) -> CommandLine:
+        """Read ``--params-file``, ``-r __ns:=`` and ``-r __node:=`` from ``--ros-args``."""
+        out = cls()
+        in_ros = False
+        args = list(argv)
+        i = 0
+        while i < len(args):
+            arg = args[i]
+            if arg == '--ros-args':
+                in_ros = True
+            elif arg == '--' and in_ros:
+                in_ros = False
+            elif in_ros and arg == '--params-file':
+                if i + 1 >= len(args):
+                    msg = '--params-file needs a file name'
+                    raise ParamsFileError(msg)
+                out.params_files.append(args[i + 1])
+                i += 1
+            elif in_ros and arg in ('-r', '--remap') and i + 1 < len(args):
+                rule = args[i + 1]
+                target, _, value = rule.partition(':=')
+                target = target.rpartition(':')[2]
+                if target == '__ns':
+                    out.namespace = value
+                elif target == '__node':
+                    out.node_name = value
+                i += 1
+            i += 1
+        return out
+
+    def sections(self, path: str) -> tuple[ParamsSection, ...]:
+        """The sections of one of the files (read once)."""
+        if path not in self._cache:
+            self._cache[path] = read_params_file(path)
+        return self._cache[path]
+
+    def check_files(self) -> None:
+        """Read every params file now (ParamsFileError naming the first bad one)."""
+        for path in self.params_files:
+            self.sections(path)
+
+    def check_node(self, fqn: str, specs: Sequence[Any]) -> None:
+        """
+        Check every value of ``specs`` in every file section that applies to ``fqn``.
+
+        Raises ParamsFileError for a bad value, and for a file that names this node
+        only in a section the namespace makes ROS ignore.
+        """
+        name = fqn.rpartition('/')[2]
+        by_name = {s.name: s for s in specs}
+        for path in self.params_files:
+            sections = self.sections(path)
+            applies = [s for s in sections if key_matches(s.key, fqn)]
+            ignored = [s for s in sections if not key_matches(s.key, fqn)
+                       and s.key.strip('/').rpartition('/')[2] == name]
+            if ignored and not applies:
+                msg = (f'params file {path}: section {ignored[0].key!r} does not apply to '
+                       f'{fqn} (a plain node name is matched only in the root namespace, '
+                       "and ROS would silently ignore it); key it '/**:' or "
+                       f"'/**/{name}:'")
+                raise ParamsFileError(msg)
+            for section in applies:
+                for pname, value in section.values.items():
+                    spec = by_name.get(pname)
+                    if spec is None:
+                        continue
+                    err = check_file_value(spec, value)
+                    if err:
+                        msg = f'params file {path} [{section.key}]: {err}'
+                        raise ParamsFileError(msg)
+
+
+_ACTIVE: list[CommandLine] = []
+
+
+@contextlib.contextmanager
+def command_line(cmdline: CommandLine) -> Iterator[CommandLine]:
+    """Make ``cmdline`` the one ParameterSet checks files against while building a node."""
+    _ACTIVE.append(cmdline)
+    try:
+        yield cmdline
+    finally:
+        _ACTIVE.remove(cmdline)
+
+
+# --- writing params files ---------------------------------------------------------------
+
+def yaml_value(v: Any) -> str:
+    """One parameter value as ROS 2 YAML (doubles always with a decimal point: 2.0)."""
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    if isinstance(v, float):
+        if math.isnan(v):
+            return '.nan'
+        if math.isinf(v):
+            return '.inf' if v > 0 else '-.inf'
+        text = repr(v)
+        if 'e' in text and '.' not in text.split('e')[0]:
+            mant, exp = text.split('e')
+            text = f'{mant}.0e{exp if exp[0] in "+-" else "+" + exp}'
+        return text
+    if isinstance(v, str):
+        return "'" + v.replace("'", "''") + "'"
+    if isinstance(v, (list, tuple)):
+        return '[' + ', '.join(yaml_value(x) for x in v) + ']'
+    return str(v)
+
+
+def params_yaml(key: str, params: Mapping[str, Any], header: str = '') -> str:
+    """Render one ``key: ros__parameters:`` section (dotted names kept flat)."""
+    lines = [f'# {h}' if h else '#' for h in header.splitlines()]
+    lines += [f'{yaml_key(key)}:', '  ros__parameters:']
+    lines += [f'    {k}: {yaml_value(v)}' for k, v in params.items()]
+    if not params:
+        lines[-1] = '  ros__parameters: {}'
+    return '\n'.join(lines) + '\n'
+
+
+def yaml_key(key: str) -> str:
+    """A node key as YAML: ``/**`` needs quoting (``*`` starts an alias)."""
+    return f"'{key}'" if '*' in key else key
+
+
+def write_params_file(path: str | Path, node: str, params: Mapping[str, Any],
+                      header: str = '') -> Path:
+    """
+    Write a ROS 2 params file with one section keyed ``node`` and return its path.
+
+    ``node`` is a node name (``auv_dive_controller``: root namespace only) or a pattern
+    such as ``/**`` (applies to the node under any namespace; what the bring-up writes).
+    """
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(params_yaml(node, params, header))
+    return out
