@@ -29,12 +29,12 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'simulator = auv_dive_sim.node:main',
-            'controller = auv_dive_control.node:main',
+            'simulator = auv_dive_bringup.entry_points:simulator',
+            'controller = auv_dive_bringup.entry_points:controller',
             'headless = auv_dive_sim.scenario_cli:main',
             'dive = auv_dive_bringup.dive:main',
-            'recorder = auv_dive_bag.recorder:main',
-            'player = auv_dive_bag.player:main',
+            'recorder = auv_dive_bringup.entry_points:recorder',
+            'player = auv_dive_bringup.entry_points:player',
             'bag = auv_dive_bag.cli:main',
             'campaign = auv_dive_campaign.cli:main',
         ],

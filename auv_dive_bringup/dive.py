@@ -36,6 +36,8 @@ __all__ = ['sim_parameters', 'controller_node_parameters', 'write_params_file', 
 # Kept for callers of the old module (the plan derives the waits from the contract).
 RECORD_WAIT = ['odom:2', 'odom_ned', 'diving_state', 'fins', 'sim/truth', '/clock']
 _POLL = 0.05     # s between checks of the children
+# Nodes start through the entry points (interruptible while importing), as ros2 run does.
+ENTRY_MODULE = 'auv_dive_bringup.entry_points'
 
 
 def _arg(name: str) -> bringup_plan.Argument:
@@ -105,8 +107,9 @@ def run_plan(plan: Plan, env: dict[str, str] | None = None
     t0 = time.monotonic()
     try:
         for p in plan.processes:
-            procs[p.label] = start_node(p.label, p.module, p.ros_args(), env,
-                                        logs / f'{p.label.replace("/", "_")}.log')
+            procs[p.label] = start_node(p.label, ENTRY_MODULE, p.ros_args(), env,
+                                        logs / f'{p.label.replace("/", "_")}.log',
+                                        extra_args=[p.executable])
         enders = {p.label for p in plan.processes if p.ends_run}
         while True:
             for p in plan.processes:

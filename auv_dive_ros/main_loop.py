@@ -88,10 +88,12 @@ class StopSignals:
 
     While ``spinning`` is False a signal raises KeyboardInterrupt (start-up is
     interruptible); while True it only sets :attr:`stop`, so no exception is ever raised
-    inside an executor callback.
+    inside an executor callback. On exit the previous handlers come back (``restore``)
+    or the signals stay ignored.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, restore: bool = True) -> None:
+        self.restore = restore
         self.stop = threading.Event()
         self.spinning = False
         self.received: list[int] = []
@@ -111,7 +113,7 @@ class StopSignals:
 
     def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
-            signal.signal(sig, old)
+            signal.signal(sig, old if self.restore else signal.SIG_IGN)
         self._old.clear()
 
 
@@ -159,7 +161,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         return _error(str(exc))
     node: Node | None = None
     code = 0
-    with StopSignals() as signals:
+    # The process's main: after the node is gone, late stop signals (ros2 launch sends
+    # SIGINT after the terminal did) are ignored, so they cannot interrupt the teardown
+    # of rclpy objects in C++ (a KeyboardInterrupt there aborts the interpreter).
+    with StopSignals(restore=False) as signals:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         except _rclpy.RCLError as exc:

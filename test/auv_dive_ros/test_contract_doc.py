@@ -26,8 +26,8 @@ def _tables(path: Path) -> list[tuple[int, str, list[str], list[list[str]]]]:
         line = lines[i]
         if line.startswith('#'):
             heading = line
-        if line.startswith('|') and i + 1 < len(lines) and re.match(r'^\|[-| :]+\|$',
-                                                                     lines[i + 1]):
+        separator = i + 1 < len(lines) and re.match(r'^\|[-| :]+\|$', lines[i + 1])
+        if line.startswith('|') and separator:
             header = [c.strip().lower() for c in line.strip('|').split('|')]
             rows = []
             j = i + 2

@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-LAUNCH_FILE = Path(__file__).resolve().parents[2] / 'launch' / 'dive.launch.py'
+LAUNCH_FILE = Path(__file__).resolve().parents[1] / 'launch' / 'dive.launch.py'
 
 
 class Recorded:
