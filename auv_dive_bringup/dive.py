@@ -22,6 +22,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 from auv_dive_bag.report import report
 from auv_dive_bringup import plan as bringup_plan
@@ -91,7 +92,8 @@ class RunResult:
                 and all(c == 0 for c in self.codes.values()))
 
 
-def run_plan(plan: Plan, env: dict[str, str] | None = None
+def run_plan(plan: Plan, env: dict[str, str] | None = None,
+             on_start: Callable[[dict[str, NodeProcess]], None] | None = None
              ) -> tuple[RunResult, dict[str, NodeProcess]]:
     """
     Start the plan's processes, wait for the run to end, stop the rest; never raises.
@@ -99,6 +101,7 @@ def run_plan(plan: Plan, env: dict[str, str] | None = None
     The run has ended when every ``ends_run`` process (the simulators) exited 0. Any
     process exiting otherwise, or before the end, fails the run; so does the run not
     ending within ``plan.run_timeout``. Ctrl-C stops everything (``interrupted``).
+    ``on_start`` is called with the started processes (tests use it to inject faults).
     """
     env = bringup_plan.environment(env)
     logs = plan.out / 'logs'
@@ -110,6 +113,8 @@ def run_plan(plan: Plan, env: dict[str, str] | None = None
             procs[p.label] = start_node(p.label, ENTRY_MODULE, p.ros_args(), env,
                                         logs / f'{p.label.replace("/", "_")}.log',
                                         extra_args=[p.executable])
+        if on_start is not None:
+            on_start(procs)
         enders = {p.label for p in plan.processes if p.ends_run}
         while True:
             for p in plan.processes:
@@ -134,14 +139,18 @@ def run_plan(plan: Plan, env: dict[str, str] | None = None
         print('bringup: interrupted; stopping the nodes', file=sys.stderr)
     result.wall = time.monotonic() - t0
     for label in reversed(list(procs)):     # simulators first, the recorder last
-        code = procs[label].stop(timeout=plan.stop_timeout)
+        code = procs[label].stop(timeout=plan.stop_timeout, interrupted=result.interrupted)
         if result.codes.get(label) is None:
             result.codes[label] = code
     return result, procs
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the plan, stop it cleanly, print the summary; return the exit code."""
+    """Run the plan, stop it cleanly, print the summary; return the exit code.
+
+    0: the run ended and every node exited 0; 1: it failed; 130: interrupted (Ctrl-C);
+    2: bad options.
+    """
     try:
         options = options_from_cli(argv)
         plan = bringup_plan.plan_run(options)
@@ -166,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
             f'(real-time factor {rtf:.1f}x)' if result.ok else
             f'{"INTERRUPTED" if result.interrupted else "FAILED"} after {result.wall:.1f} s '
             f'wall (scenario of {plan.duration:g} s not finished)']
-    code = 0 if result.ok else 1
+    code = 0 if result.ok else 130 if result.interrupted else 1
     if plan.bag is not None and len(plan.namespaces) == 1:
         try:
             table, plots = report([plan.bag], plan.out / 'plots')

@@ -43,12 +43,19 @@ class NodeProcess:
         except subprocess.TimeoutExpired:
             return None
 
-    def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT, wait ``timeout`` s; then SIGTERM, then SIGKILL. Return the exit code."""
+    def stop(self, timeout: float = 10.0, interrupted: bool = False) -> int:
+        """
+        SIGINT, wait ``timeout`` s; then SIGTERM, then SIGKILL. Return the exit code.
+
+        ``interrupted``: the child already got the terminal's SIGINT (Ctrl-C goes to the
+        whole process group), so only wait for it before escalating, as ros2 launch does;
+        a second SIGINT could land in the middle of its clean stop.
+        """
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             if not self.running():
                 break
-            self.proc.send_signal(sig)
+            if not (interrupted and sig == signal.SIGINT):
+                self.proc.send_signal(sig)
             if self.wait(timeout if sig == signal.SIGINT else 3.0) is not None:
                 break
         code = self.proc.wait()

@@ -17,6 +17,7 @@ from auv_dive_control.laws import make_controller
 from auv_dive_control.params import load_params_file, validate
 from auv_dive_control.state import VehicleState
 from auv_dive_bringup import dive as bringup
+from auv_dive_bringup import plan as bringup_plan
 from auv_dive_ros import conversions as cv
 from auv_dive_ros import contract
 from ros_probe import Probe
@@ -135,3 +136,140 @@ def test_bringup_end_to_end(tmp_path: Path, ros_env: dict, capsys) -> None:
     assert np.all(np.isfinite(log.columns['tau_cmd']))
     assert (tmp_path / 'run' / 'summary.txt').exists()
     assert list((tmp_path / 'run' / 'plots').glob('*.png'))
+
+
+def _log(run: Path, label: str) -> str:
+    return (run / 'logs' / f'{label.replace("/", "_")}.log').read_text()
+
+
+def _no_tracebacks(run: Path) -> None:
+    for log in (run / 'logs').glob('*.log'):
+        text = log.read_text()
+        for bad in ('Traceback', 'FATAL', 'KeyboardInterrupt'):
+            assert bad not in text, f'{log.name}:\n{text}'
+
+
+def test_bringup_without_recording_starts_at_once(tmp_path: Path, ros_env: dict,
+                                                  capsys) -> None:
+    code = bringup.main(['--out', str(tmp_path / 'run'), '--duration', '4', '--no-record'])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert not (tmp_path / 'run' / 'bag').exists()
+    # Nobody waits for a recorder that is not there (the old launch file stalled 20 s).
+    sim = _log(tmp_path / 'run', 'simulator')
+    assert 'run finished at t = 4.000 s' in sim and 'not all matched' not in sim, sim
+    assert 'not all matched' not in _log(tmp_path / 'run', 'controller')
+    _no_tracebacks(tmp_path / 'run')
+
+
+def test_bringup_under_a_namespace(tmp_path: Path, ros_env: dict, capsys) -> None:
+    code = bringup.main(['--out', str(tmp_path / 'run'), '--duration', '4',
+                         '--namespace', '/auv1'])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    from auv_dive_bag.reader import open_bag
+    bag = open_bag(tmp_path / 'run' / 'bag')
+    counts = {t: i.count for t, i in bag.topics.items()}
+    # /clock and /diagnostics stay absolute; the vehicle's topics move with the namespace.
+    assert counts['/clock'] == 201 and counts['/auv1/odom'] == 201, counts
+    assert counts['/auv1/cmd/pitch_torque'] == 201 and counts['/diagnostics'] > 0
+    assert not [t for t in counts if t.startswith('/auv1/clock') or t == '/odom']
+    assert 'RMS e_z' in out        # the report finds the namespaced topics
+
+
+def test_bringup_fails_fast_when_a_node_dies(tmp_path: Path, ros_env: dict) -> None:
+    plan = bringup_plan.plan_run(bringup_plan.RunOptions(out=tmp_path / 'run', duration=600.0))
+    import threading
+
+    def kill_when_running(procs) -> None:
+        def kill() -> None:
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not (
+                    'law robust' in procs['controller'].output()
+                    and 'lockstep, control period' in procs['simulator'].output()):
+                time.sleep(0.05)
+            procs['controller'].proc.kill()
+        threading.Thread(target=kill, daemon=True).start()
+
+    t0 = time.monotonic()
+    result, procs = bringup.run_plan(plan, on_start=kill_when_running)
+    assert not result.ok
+    assert result.failure == 'controller exited with code -9 during the run'
+    assert time.monotonic() - t0 < 120 < plan.run_timeout
+    assert result.codes['simulator'] == 0 and result.codes['recorder'] == 0, result.codes
+
+
+def test_ctrl_c_stops_the_bringup_cleanly(tmp_path: Path, ros_env: dict) -> None:
+    """A terminal's Ctrl-C (SIGINT to the whole process group) mid-run: every node exits 0,
+    no traceback, the bag is closed and readable, dive exits 130."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    run = tmp_path / 'run'
+    proc = subprocess.Popen([sys.executable, '-m', 'auv_dive_bringup.dive', '--out', str(run),
+                             '--duration', '600'], env=ros_env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            bag = run / 'bag'
+            if list(bag.glob('*.mcap')) and sum(f.stat().st_size for f in bag.glob('*')) > 4e4:
+                break
+            time.sleep(0.1)
+        else:
+            pytest.fail('the run never started recording')
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, out
+    for label in ('simulator', 'controller', 'recorder'):
+        assert f'  {label}: ok' in out, out
+    assert 'INTERRUPTED' in out
+    _no_tracebacks(run)
+    from auv_dive_bag.reader import open_bag
+    bag = open_bag(run / 'bag', strict=True)       # finished: summary and footer written
+    assert bag.finished and bag.topics['/odom'].count > 100
+    assert (run / 'bag' / 'metadata.yaml').exists()
+
+
+def _vehicle_errors(bag_dir: Path, ns: str) -> tuple[int, float, float]:
+    """(states, RMS e_z after 2 s, mean z_d) of one vehicle's controller/internals."""
+    from auv_dive_bag.reader import open_bag
+    rows = []
+    for _, msg in open_bag(bag_dir).decoded([f'{ns}/controller/internals']):
+        labels = msg.layout.dim[0].label.split(',')
+        rows.append((msg.data[labels.index('t')], msg.data[labels.index('e_z')],
+                     msg.data[labels.index('z_d')]))
+    arr = np.array(rows)
+    late = arr[arr[:, 0] >= 2.0]
+    return len(arr), float(np.sqrt(np.mean(late[:, 1] ** 2))), float(np.mean(arr[:, 2]))
+
+
+def _simulator_can_share_the_clock() -> bool:
+    from auv_dive_sim import node as sim_node
+    return bringup_plan.PUBLISH_CLOCK_PARAM in {p.name for p in sim_node.NODE_PARAMS}
+
+
+@pytest.mark.xfail(not _simulator_can_share_the_clock(), strict=True,
+                   reason="needs the simulator parameter 'publish_clock' (simnode) so only "
+                          "one of the two simulators publishes /clock")
+def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> None:
+    plan = bringup_plan.plan_run(bringup_plan.RunOptions(
+        out=tmp_path / 'run', duration=8.0, vehicles=('auv1', 'auv2'),
+        vehicle_overrides={'auv2': {'reference.mean': 12.0}}))
+    result, procs = bringup.run_plan(plan)
+    assert result.ok, (result.failure, {k: p.output()[-2000:] for k, p in procs.items()})
+    from auv_dive_bag.reader import open_bag
+    counts = {t: i.count for t, i in open_bag(plan.bag).topics.items()}
+    for ns in ('/auv1', '/auv2'):
+        assert counts[f'{ns}/odom'] == 401 and counts[f'{ns}/cmd/pitch_torque'] == 401, counts
+    assert counts['/clock'] == 401          # one clock, from auv1's simulator
+    n1, rms1, zd1 = _vehicle_errors(plan.bag, '/auv1')
+    n2, rms2, zd2 = _vehicle_errors(plan.bag, '/auv2')
+    assert n1 == n2 == 401
+    assert rms1 < 1.0 and rms2 < 1.5, (rms1, rms2)   # both track their own reference
+    assert zd2 - zd1 == pytest.approx(2.0, abs=0.05)
+    _no_tracebacks(plan.out)

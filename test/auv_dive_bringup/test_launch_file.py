@@ -92,7 +92,7 @@ def test_launch_and_dive_start_the_same_plan(launch_module: Any, tmp_path: Path,
         def poll(self) -> int | None:
             return self.code
 
-        def stop(self, timeout: float) -> int:
+        def stop(self, timeout: float, interrupted: bool = False) -> int:
             self.code = 0
             return 0
 
