@@ -426,6 +426,10 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
             sim_values['real_time_factor'] = float(options.real_time_factor)
         if multi:
             sim_values[PUBLISH_CLOCK_PARAM] = clock
+            if not clock and not options.lockstep:
+                # free-running: step on the shared clock of the first simulator (a lockstep
+                # simulator paces itself on its controller and keeps its own time)
+                sim_values['use_sim_time'] = True
         sim_path = add(f'{prefix}simulator.yaml', contract.SIMULATOR_NODE, sim_values,
                        f'the scenario {scenario_file.name}')
         key = f'{ns.strip("/")}/' if multi else ''
