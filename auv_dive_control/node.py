@@ -195,7 +195,8 @@ class ControllerNode(Node):
     # -- graph ------------------------------------------------------------------------
     def _wait_for(self, need: dict[str, int], timeout: float) -> None:
         pubs = {contract.CMD_PITCH_TORQUE: self._cmd_pub,
-                contract.CONTROLLER_INTERNALS: self._int_pub, contract.DIAGNOSTICS: self._diag_pub}
+                contract.CONTROLLER_INTERNALS: self._int_pub,
+                contract.DIAGNOSTICS.lstrip('/'): self._diag_pub}
         unknown = [t for t in need if t not in pubs]
         if unknown:
             msg = f'wait_for_subscribers: the controller publishes no {unknown}'

@@ -33,7 +33,6 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from auv_dive_ros import contract
 from auv_dive_ros import parameters
 
 __all__ = ['run_node', 'spin_until_done', 'parse_wait_spec', 'wait_key', 'StartupError',
@@ -49,22 +48,16 @@ class StartupError(RuntimeError):
 
 def wait_key(topic: str) -> str:
     """
-    The contract form of a topic named in a wait spec: ``'clock'`` -> ``'/clock'``.
+    The key of a topic in a parsed wait spec: the name without its leading slash.
 
-    An absolute contract topic (``/clock``, ``/diagnostics``) is found with or without
-    its slash; any other name loses a leading slash (``'/odom'`` -> ``'odom'``), as the
-    nodes key their publishers by the relative contract names.
+    ``'clock'`` and ``'/clock'`` are both ``'clock'``: the nodes key their publishers by
+    ``contract.NAME.lstrip('/')`` (``/clock`` and ``/diagnostics`` are absolute).
     """
-    bare = topic.strip()
-    stripped = bare.strip('/')
-    for spec in contract.TOPICS:
-        if spec.absolute and spec.name.lstrip('/') == stripped:
-            return spec.name
-    return bare.lstrip('/')
+    return topic.strip().lstrip('/')
 
 
 def parse_wait_spec(specs: list[str]) -> dict[str, int]:
-    """``['odom:2', 'clock']`` -> ``{'odom': 2, '/clock': 1}``; ValueError naming a bad entry."""
+    """``['odom:2', '/clock']`` -> ``{'odom': 2, 'clock': 1}``; ValueError naming a bad entry."""
     out: dict[str, int] = {}
     for item in specs:
         if not item:

@@ -174,8 +174,9 @@ class SimulatorNode(Node):
                                                contract.QOS_DIAGNOSTICS)
         self._pubs = {contract.ODOM: self._odom_pub, contract.ODOM_NED: self._odom_ned_pub,
                       contract.DIVING_STATE: self._dive_pub, contract.FINS: self._fins_pub,
-                      contract.SIM_TRUTH: self._truth_pub, contract.CLOCK: self._clock_pub,
-                      contract.DIAGNOSTICS: self._diag_pub}
+                      contract.SIM_TRUTH: self._truth_pub,
+                      contract.CLOCK.lstrip('/'): self._clock_pub,
+                      contract.DIAGNOSTICS.lstrip('/'): self._diag_pub}
         self._need = parse_wait_spec(p['wait_for_subscribers'])
         unknown = [t for t in self._need if t not in self._pubs]
         if unknown:

@@ -20,9 +20,11 @@ from ros_probe import Probe
 
 def test_wait_specs_use_the_contract_names() -> None:
     assert parse_wait_spec(['odom:2', 'clock', '/diagnostics', '', '/fins']) == {
-        'odom': 2, '/clock': 1, '/diagnostics': 1, 'fins': 1}
+        'odom': 2, 'clock': 1, 'diagnostics': 1, 'fins': 1}
     assert parse_wait_spec(['odom', 'odom:3', 'odom:2']) == {'odom': 3}
-    assert wait_key('/clock') == '/clock' and wait_key('cmd/pitch_torque') == 'cmd/pitch_torque'
+    # The nodes key their publishers by the contract name without its slash.
+    assert wait_key(contract.CLOCK) == 'clock' == contract.CLOCK.lstrip('/')
+    assert wait_key('cmd/pitch_torque') == 'cmd/pitch_torque'
     for bad in ('odom:0', 'odom:x', ':2', '/'):
         with pytest.raises(ValueError, match="'topic' or 'topic:count'"):
             parse_wait_spec([bad])
