@@ -121,8 +121,10 @@ class RunOptions:
     controller_params: str | None = None
     namespace: str = ''
     vehicles: tuple[str, ...] = ()
-    # per-vehicle controller node overrides, e.g. {'auv2': {'reference.mean': 12.0}}
-    vehicle_overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    # per-vehicle parameters over the plan's, by node: e.g. {'auv2': {'controller':
+    # {'reference.mean': 12.0}, 'simulator': {'initial_eta': [0.0, 0.0, 12.0, ...]}}}
+    vehicle_params: Mapping[str, Mapping[str, Mapping[str, Any]]] = field(
+        default_factory=dict)
 
 
 def _bool(name: str, text: str) -> bool:
@@ -382,10 +384,15 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
             raise PlanError(msg)
     else:
         namespaces = (_namespace(options.namespace),)
-    unknown = sorted(set(options.vehicle_overrides) - {ns.strip('/') for ns in namespaces})
+    unknown = sorted(set(options.vehicle_params) - {ns.strip('/') for ns in namespaces})
     if unknown:
-        msg = f'vehicle_overrides for unknown vehicle(s) {unknown}'
+        msg = f'vehicle_params for unknown vehicle(s) {unknown}'
         raise PlanError(msg)
+    for vehicle, by_node in options.vehicle_params.items():
+        bad = sorted(set(by_node) - {'controller', 'simulator'})
+        if bad:
+            msg = f"vehicle_params[{vehicle!r}]: nodes are 'controller', 'simulator', got {bad}"
+            raise PlanError(msg)
     multi = len(namespaces) > 1
     pdir = out / 'params'
     files: dict[Path, str] = {}
@@ -413,7 +420,8 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
         # recorder's and the controller's acknowledgements, which come with the DDS
         # heartbeat): the controller must not call that a lost state before the stop.
         node_values['state_timeout'] = max(float(node_values['state_timeout']), 5.0)
-        node_values.update(options.vehicle_overrides.get(ns.strip('/'), {}))
+        own = options.vehicle_params.get(ns.strip('/'), {})
+        node_values.update(own.get('controller', {}))
         node_path = add(f'{prefix}controller_node.yaml', contract.CONTROLLER_NODE,
                         node_values, 'node parameters of the run')
         clock = _publishes_clock(i)
@@ -422,6 +430,7 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
         sim_values['start_timeout'] = start_timeout
         if duration == 0:
             sim_values['duration'] = 0.0        # until stopped
+        sim_values.update(own.get('simulator', {}))
         if not options.lockstep:
             sim_values['real_time_factor'] = float(options.real_time_factor)
         if multi:

@@ -259,7 +259,9 @@ def _simulator_can_share_the_clock() -> bool:
 def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> None:
     plan = bringup_plan.plan_run(bringup_plan.RunOptions(
         out=tmp_path / 'run', duration=8.0, vehicles=('auv1', 'auv2'),
-        vehicle_overrides={'auv2': {'reference.mean': 12.0}}))
+        vehicle_params={'auv2': {'controller': {'reference.mean': 12.0},
+                                 'simulator': {'initial_eta': [0.0, 0.0, 12.0, 0.0, 0.0,
+                                                               0.0]}}}))
     result, procs = bringup.run_plan(plan)
     assert result.ok, (result.failure, {k: p.output()[-2000:] for k, p in procs.items()})
     from auv_dive_bag.reader import open_bag
@@ -270,6 +272,6 @@ def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> Non
     n1, rms1, zd1 = _vehicle_errors(plan.bag, '/auv1')
     n2, rms2, zd2 = _vehicle_errors(plan.bag, '/auv2')
     assert n1 == n2 == 401
-    assert rms1 < 1.0 and rms2 < 1.5, (rms1, rms2)   # both track their own reference
+    assert rms1 < 1.0 and rms2 < 1.0, (rms1, rms2)   # both track their own reference
     assert zd2 - zd1 == pytest.approx(2.0, abs=0.05)
     _no_tracebacks(plan.out)
