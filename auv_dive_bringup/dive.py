@@ -67,7 +67,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 
 
 def options_from_cli(argv: list[str] | None) -> RunOptions:
-    """RunOptions of a dive command line (the launch file's arguments, CLI style)."""
+    """Parse a dive command line into RunOptions (the launch file's arguments, CLI style)."""
     a = _parse(argv)
     return RunOptions(out=Path(a.out), law=a.law, lockstep=not a.realtime,
                       duration=a.duration, real_time_factor=a.real_time_factor,

@@ -39,6 +39,7 @@ from typing import Any, Mapping
 
 from auv_dive_control import laws as control_laws
 from auv_dive_control import params as control_params
+from auv_dive_control.errors import ParameterError
 from auv_dive_core.errors import ConfigError
 from auv_dive_core.paths import resolve_config
 from auv_dive_ros import contract
@@ -62,8 +63,12 @@ class PlanError(ValueError):
 
 
 def law_names() -> tuple[str, ...]:
-    """The registered laws (``auv_dive_control.laws.law_names()``; until the laws
-    developer's registry lands, ``auv_dive_control.params.LAWS``)."""
+    """
+    Return the registered laws.
+
+    ``auv_dive_control.laws.law_names()`` (the registry); until the laws developer's
+    registry lands, ``auv_dive_control.params.LAWS``.
+    """
     registry = getattr(control_laws, 'law_names', None)
     if callable(registry):
         return tuple(registry())
@@ -152,7 +157,7 @@ def _float(name: str, text: str, low: float, allow_low: bool = True) -> float:
 
 def options_from_arguments(values: Mapping[str, str]) -> RunOptions:
     """
-    RunOptions from launch-style string arguments (``law:=pid duration:=60``).
+    Build RunOptions from launch-style string arguments (``law:=pid duration:=60``).
 
     Every value is checked: ``law`` against :func:`law_names`, numbers as floats
     (``60`` is 60.0 s), booleans as true/false. Unknown names are an error.
@@ -213,7 +218,7 @@ class NodeRun:
 
     @property
     def module(self) -> str:
-        """``python -m`` module (the dive command, no ros2 CLI needed)."""
+        """Module of the node's ``main`` (what the entry point imports)."""
         return self.spec.module
 
     @property
@@ -222,7 +227,7 @@ class NodeRun:
         return f'{self.namespace}/{self.node}'
 
     def ros_args(self) -> list[str]:
-        """The ``--ros-args`` of the process, as launch_ros builds them for a Node."""
+        """Return the ``--ros-args`` of the process, as launch_ros builds them for a Node."""
         args = ['-r', f'__node:={self.node}']
         if self.namespace:
             args += ['-r', f'__ns:={self.namespace}']
@@ -251,7 +256,7 @@ class Plan:
     stop_timeout: float                 # s: SIGINT grace before SIGTERM
 
     def process(self, label: str) -> NodeRun:
-        """The process with this label."""
+        """Return the process with this label."""
         for p in self.processes:
             if p.label == label:
                 return p
@@ -300,8 +305,12 @@ def claim_run_dir(base: Path | None, now: datetime | None = None) -> Path:
 
 
 def _section_values(path: Path, node: str) -> dict[str, Any]:
-    """The values a shipped params file gives ``node`` under any namespace, merged in
-    file order (sections keyed by the plain name count: the plan re-keys them)."""
+    """
+    Return the values a shipped params file gives ``node`` under any namespace.
+
+    Sections merge in file order; one keyed by the plain node name counts too (the plan
+    re-keys it).
+    """
     values: dict[str, Any] = {}
     found = False
     for section in read_params_file(path):
@@ -320,8 +329,12 @@ def _publishes_clock(sim_index: int) -> bool:
 
 
 def _sim_waits(record: bool, clock: bool) -> list[str]:
-    """The simulator's wait_for_subscribers: recorder on each recorded topic it
-    publishes, plus the controller on odom; without the recorder only the controller."""
+    """
+    Return the simulator's wait_for_subscribers.
+
+    The recorder on each recorded topic it publishes, plus the controller on odom;
+    without the recorder only the controller.
+    """
     if not record:
         return [contract.ODOM]
     waits = []
@@ -334,8 +347,12 @@ def _sim_waits(record: bool, clock: bool) -> list[str]:
 
 
 def _controller_waits(record: bool) -> list[str]:
-    """The controller's wait_for_subscribers: the simulator (and the recorder) on the
-    command, the recorder on every other recorded topic it publishes."""
+    """
+    Return the controller's wait_for_subscribers.
+
+    The simulator (and the recorder) on the command, the recorder on every other
+    recorded topic it publishes.
+    """
     if not record:
         return [contract.CMD_PITCH_TORQUE]
     waits = []
@@ -363,7 +380,7 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
         recorder_values = (_section_values(resolve_config('recorder.yaml'),
                                            contract.RECORDER_NODE)
                            if options.record else {})
-    except (ConfigError, ParamsFileError, control_params.ParameterError) as exc:
+    except (ConfigError, ParamsFileError, ParameterError) as exc:
         raise PlanError(str(exc)) from exc
     file_law = str(law_values.get('law', 'robust'))
     law = options.law or file_law
@@ -494,7 +511,7 @@ def plan_run(options: RunOptions) -> Plan:
 
 
 def environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The child processes' environment: the caller's, discovery on localhost by default."""
+    """Return the child processes' environment: the caller's, localhost discovery by default."""
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return env

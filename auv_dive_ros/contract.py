@@ -121,7 +121,7 @@ class QosSpec:
     durability: str = 'volatile'
 
     def profile(self) -> QoSProfile:
-        """The rclpy profile (keep last ``depth``)."""
+        """Build the rclpy QoS object (keep last ``depth``)."""
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
                           reliability=ReliabilityPolicy[self.reliability.upper()],
                           durability=DurabilityPolicy[self.durability.upper()])
@@ -270,7 +270,7 @@ def resolve(name: str, namespace: str = '') -> str:
 
 def topic_spec(name: str) -> TopicSpec | None:
     """
-    The contract row of a topic given as in TOPICS, with a leading slash, or namespaced.
+    Return the contract row of a topic named as in TOPICS, with a slash, or namespaced.
 
     ``'odom'``, ``'/odom'`` and ``'/auv1/odom'`` give the ``odom`` row; ``'clock'`` and
     ``'/clock'`` the ``/clock`` row (an absolute topic is never namespaced, so
@@ -291,7 +291,7 @@ def topic_spec(name: str) -> TopicSpec | None:
 
 
 def node_spec(name: str) -> NodeSpec:
-    """The NodeSpec of a node name (KeyError naming the known ones otherwise)."""
+    """Return the NodeSpec of a node name (KeyError naming the known ones otherwise)."""
     for spec in NODES:
         if spec.name == name:
             return spec
@@ -330,12 +330,12 @@ def recorded_topics(namespaces: tuple[str, ...] | list[str] = ('',)) -> dict[str
 
 
 def published_by(node: str) -> tuple[TopicSpec, ...]:
-    """The topics a node of this package publishes."""
+    """Return the topics a node of this package publishes."""
     return tuple(t for t in TOPICS if node in t.publishers)
 
 
 def subscribed_by(node: str) -> tuple[TopicSpec, ...]:
-    """The topics a node of this package subscribes (the recorder: every recorded one)."""
+    """Return the topics a node of this package subscribes (recorder: every recorded one)."""
     if node == RECORDER_NODE:
         return tuple(t for t in TOPICS if t.recorded)
     return tuple(t for t in TOPICS if node in t.subscribers)

@@ -68,7 +68,7 @@ BLOCKS: dict[str, Callable[[], str]] = {'topics': _topics, 'qos': _qos, 'nodes':
 
 
 def render(name: str) -> str:
-    """The markdown of one generated block."""
+    """Return the markdown of one generated block."""
     return BLOCKS[name]()
 
 

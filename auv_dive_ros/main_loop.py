@@ -48,7 +48,7 @@ class StartupError(RuntimeError):
 
 def wait_key(topic: str) -> str:
     """
-    The key of a topic in a parsed wait spec: the name without its leading slash.
+    Return the key of a topic in a parsed wait spec: the name without its leading slash.
 
     ``'clock'`` and ``'/clock'`` are both ``'clock'``: the nodes key their publishers by
     ``contract.NAME.lstrip('/')`` (``/clock`` and ``/diagnostics`` are absolute).
@@ -112,8 +112,9 @@ class StopSignals:
 
 def spin_until_done(executor: Any, node: Node, stop: threading.Event | None = None) -> None:
     """
-    Spin until the context shuts down, ``node.done`` (a Future, if any) completes or
-    ``stop`` is set.
+    Spin until the context shuts down, ``node.done`` completes or ``stop`` is set.
+
+    ``node.done`` is an optional Future the node completes when its work is over.
 
     Loops over bounded ``spin_until_future_complete`` calls: on this rclpy build a bare
     ``EventsExecutor.spin()`` does not service timers, and the bound lets a stop signal
@@ -139,8 +140,10 @@ def _one_line(exc: BaseException) -> str:
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """
-    Check the params files, init rclpy, build the node, spin it until it is done or
-    stopped; return the exit code.
+    Run a node process: check its params files, build it, spin it; return the exit code.
+
+    Init rclpy (without its signal handlers), build the node, spin it until it is done
+    or stopped.
 
     A :class:`StartupError`, a params-file error (:class:`parameters.ParamsFileError`) or
     a refused parameter (from ``--params-file`` or ``-p``) prints one clear line to stderr

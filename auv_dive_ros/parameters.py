@@ -1,6 +1,5 @@
 """
-Declare ROS parameters from a schema, with descriptors and an on-set validator; check
-the node's params files.
+Declare ROS parameters from a schema (descriptors, on-set validator); check params files.
 
 A schema is a sequence of specs with the attributes of
 ``auv_dive_control.params.ParamSpec`` (``name, default, type, description, min, max,
@@ -308,7 +307,7 @@ def _key_regex(key: str) -> re.Pattern[str]:
 
 def key_matches(key: str, fqn: str) -> bool:
     """
-    True when a params-file node key applies to the node ``fqn`` ('/auv1/name').
+    Return True when a params-file node key applies to the node ``fqn`` ('/auv1/name').
 
     rcl's rules: a key without a leading slash is rooted (``name`` = ``/name``), ``*``
     is one name token, ``**`` any number of tokens (``/**`` = every node).
@@ -335,8 +334,9 @@ _FLOAT_TEXT = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?')
 
 def check_file_value(spec: Any, value: Any) -> str | None:
     """
-    Error text if a params-file value does not fit ``spec`` (type as ROS types it, then
-    range / choices), else None.
+    Return the error text if a params-file value does not fit ``spec``, else None.
+
+    The type is checked as ROS types the YAML value, then range and choices.
     """
     kind = spec.type
     got = _yaml_type(value)
@@ -409,7 +409,7 @@ class CommandLine:
         return out
 
     def sections(self, path: str) -> tuple[ParamsSection, ...]:
-        """The sections of one of the files (read once)."""
+        """Return the sections of one of the files (read once)."""
         if path not in self._cache:
             self._cache[path] = read_params_file(path)
         return self._cache[path]
@@ -497,7 +497,7 @@ def params_yaml(key: str, params: Mapping[str, Any], header: str = '') -> str:
 
 
 def yaml_key(key: str) -> str:
-    """A node key as YAML: ``/**`` needs quoting (``*`` starts an alias)."""
+    """Quote a node key for YAML: ``/**`` needs it (``*`` starts an alias)."""
     return f"'{key}'" if '*' in key else key
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SOURCES = ['auv_dive_sim', 'auv_dive_control', 'auv_dive_ros', 'auv_dive_bag',
-           'auv_dive_campaign', 'bench', 'launch', 'test', 'setup.py']
+SOURCES = ['auv_dive_core', 'auv_dive_sim', 'auv_dive_control', 'auv_dive_ros', 'auv_dive_bag',
+           'auv_dive_campaign', 'auv_dive_bringup', 'bench', 'launch', 'test', 'setup.py']
 
 
 @pytest.mark.flake8

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SOURCES = ['auv_dive_sim', 'auv_dive_control', 'auv_dive_ros', 'auv_dive_bag',
-           'auv_dive_campaign']
+SOURCES = ['auv_dive_core', 'auv_dive_sim', 'auv_dive_control', 'auv_dive_ros', 'auv_dive_bag',
+           'auv_dive_campaign', 'auv_dive_bringup']
 # The pep257 convention plus ament_pep257's ignores of missing docstrings.
 IGNORE = 'D100,D101,D102,D103,D104,D105,D106,D107'
 
