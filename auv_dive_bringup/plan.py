@@ -505,7 +505,12 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
 def plan_run(options: RunOptions) -> Plan:
     """Claim the run directory, build the plan and write its params files."""
     out = claim_run_dir(options.out)
-    plan = make_plan(replace(options, out=out), out)
+    try:
+        plan = make_plan(replace(options, out=out), out)
+    except PlanError:
+        if options.out is None and not any(out.iterdir()):
+            out.rmdir()             # leave no empty run directory behind
+        raise
     plan.write()
     return plan
 
