@@ -4,10 +4,10 @@ Console entry points of the nodes, interruptible from their first instruction.
 ``ros2 launch`` and the terminal send SIGINT to a node that may still be importing rclpy
 and numpy (a second or more on a loaded machine); with Python's default handler that is
 a ``KeyboardInterrupt`` traceback and exit code -2, which ``ros2 launch`` reports as a
-died process. These entry points install a SIGINT/SIGTERM handler before anything else,
-import the node module named in the contract (``contract.NODES``, by name:
-``importlib``), and exit 0 when stopped before the node's own main loop takes the
-signals over (``auv_dive_ros.main_loop.run_node``).
+died process. These entry points install a SIGINT/SIGTERM handler before anything else
+that only notes the signal, import the node module named in the contract
+(``contract.NODES``, by name: ``importlib``), and exit 0 when a stop came before the
+node's own main loop takes the signals over (``auv_dive_ros.main_loop.run_node``).
 
 ``setup.py`` maps the console scripts here; ``python -m auv_dive_bringup.entry_points
 simulator --ros-args ...`` is the same for the ``dive`` command.
@@ -28,6 +28,15 @@ MODULES = {'simulator': 'auv_dive_sim.node', 'controller': 'auv_dive_control.nod
            'recorder': 'auv_dive_bag.recorder', 'player': 'auv_dive_bag.player'}
 
 
+_STOPS: list[int] = []
+
+
+def _note(signum: int, frame: FrameType | None) -> None:
+    # While importing: only note the stop. An exception raised inside the import machinery
+    # can come out as another one (RuntimeError from __set_name__), so none is raised.
+    _STOPS.append(signum)
+
+
 def _interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
@@ -35,9 +44,13 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 def run(executable: str) -> int:
     """Import and run the node ``executable``; 0 if stopped while it was starting."""
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _interrupt)
+        signal.signal(sig, _note)
+    module = importlib.import_module(MODULES[executable])
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)      # until the node's main loop takes them over
     try:
-        module = importlib.import_module(MODULES[executable])
+        if _STOPS:
+            return 0
         code = module.main()
     except KeyboardInterrupt:
         return 0
