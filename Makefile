@@ -7,7 +7,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 OUT ?= out
 
-.PHONY: setup dive headless test bench clean
+.PHONY: setup dive headless test typecheck bench clean
 
 $(VENV)/.stamp: requirements.txt requirements-core.txt requirements-test.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,9 @@ headless: setup
 
 test: setup
 	$(PY) -m pytest -q
+
+typecheck: setup
+	$(PY) -m mypy
 
 bench: setup
 	for f in bench/bench_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done

@@ -39,6 +39,7 @@ def test_install_tree_layout(install_tree):
     installed = {p.name for p in (share / 'auv_dive' / 'config').glob('*.yaml')}
     assert {'remus100.yaml', 'simulator.yaml'} <= installed
     assert installed == {p.name for p in (REPO / 'config').glob('*.yaml')}
+    assert (share / 'auv_dive' / 'launch' / 'dive.launch.py').is_file()
     for name in EXECUTABLES:
         exe = install_tree / 'lib' / 'auv_dive' / name
         assert exe.is_file() and os.access(exe, os.X_OK), f'missing executable {exe}'

@@ -287,3 +287,10 @@ def test_launch_file_imports_only_the_plan_and_launch() -> None:
     assert {m for m in mods if m and m.startswith('auv_dive')} == {'auv_dive_bringup'}
     assert not [n for n in ast.walk(tree) if isinstance(n, ast.Constant)
                 and n.value in ('robust', 'odom:2', 'auv_dive_controller')]
+
+
+def test_package_declares_the_launch_dependencies() -> None:
+    import xml.etree.ElementTree as ET
+    root = ET.parse(REPO / 'package.xml').getroot()
+    deps = {e.text for e in root.iter('exec_depend')}
+    assert {'launch', 'launch_ros', 'ros2launch'} <= deps
