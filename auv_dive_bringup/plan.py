@@ -447,7 +447,6 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
         sim_values['start_timeout'] = start_timeout
         if duration == 0:
             sim_values['duration'] = 0.0        # until stopped
-        sim_values.update(own.get('simulator', {}))
         if not options.lockstep:
             sim_values['real_time_factor'] = float(options.real_time_factor)
         if multi:
@@ -456,6 +455,7 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
                 # free-running: step on the shared clock of the first simulator (a lockstep
                 # simulator paces itself on its controller and keeps its own time)
                 sim_values['use_sim_time'] = True
+        sim_values.update(own.get('simulator', {}))      # the vehicle's own win
         sim_path = add(f'{prefix}simulator.yaml', contract.SIMULATOR_NODE, sim_values,
                        f'the scenario {scenario_file.name}')
         key = f'{ns.strip("/")}/' if multi else ''
