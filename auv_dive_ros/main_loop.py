@@ -38,8 +38,10 @@ from auv_dive_ros import parameters
 __all__ = ['run_node', 'spin_until_done', 'parse_wait_spec', 'wait_key', 'StartupError',
            'StopSignals']
 
-#: longest time a stop signal waits for the spin loop to notice it, s
-SPIN_SLICE = 0.1
+#: longest time a stop signal waits for the spin loop to notice it, s (each re-entry of
+#: the EventsExecutor re-processes its queue: shorter slices made the simulator's known
+#: repeated start-up callback, fixed on the simnode branch, much more frequent)
+SPIN_SLICE = 0.5
 
 
 class StartupError(RuntimeError):

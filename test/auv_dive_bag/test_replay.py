@@ -28,7 +28,8 @@ def _other_gain_file(bag: Path, tmp_path: Path, k1: float) -> Path:
     """The bag's embedded controller file with k1 changed."""
     from auv_dive_bag.reader import open_bag
     data = yaml.safe_load(open_bag(bag).run_config['controller_params'])
-    data['auv_dive_controller']['ros__parameters']['k1'] = k1
+    key = '/**' if '/**' in data else 'auv_dive_controller'     # bring-up files: '/**'
+    data[key]['ros__parameters']['k1'] = k1
     other = tmp_path / 'other.yaml'
     other.write_text(yaml.safe_dump(data))
     return other
@@ -66,8 +67,8 @@ def test_replay_reproduces_real_controller_node(node_lockstep_bag: Path) -> None
 def test_replay_of_real_bag_detects_changed_gain(node_lockstep_bag: Path,  # noqa: F811
                                                  tmp_path: Path) -> None:
     from auv_dive_bag.reader import open_bag
-    k1 = yaml.safe_load(open_bag(node_lockstep_bag).run_config['controller_params'])[
-        'auv_dive_controller']['ros__parameters']['k1']
+    data = yaml.safe_load(open_bag(node_lockstep_bag).run_config['controller_params'])
+    k1 = data['/**' if '/**' in data else 'auv_dive_controller']['ros__parameters']['k1']
     res = replay_controller(node_lockstep_bag,
                             params_file=_other_gain_file(node_lockstep_bag, tmp_path,
                                                          1.1 * k1))
