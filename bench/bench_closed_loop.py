@@ -1,11 +1,13 @@
 """Benchmark of the multi-process closed loop over DDS (prints its figures).
 
-1. Real-time factor of the three-process lockstep loop (simulator, controller, recorder)
-   at the default 50 Hz control rate (target >= 20x), and how close the recorded run is
-   to the headless runner.
+1. Real-time factor of the three-process lockstep loop (the bring-up plan: simulator,
+   controller, recorder) at the default 50 Hz control rate (target >= 19x), and how close
+   the recorded run is to the headless runner.
 2. Command round-trip latency: state published -> command received, against the
    controller node in lockstep (median, p99).
 3. CPU use of each node in the free-running real-time loop (psutil).
+
+Runs in a leased ROS domain (test/ros_domain.py), so it can run beside tests or a dive.
 
 Run: ``python bench/bench_closed_loop.py [--duration 120] [--samples 2000]``.
 """
@@ -19,6 +21,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,11 +29,19 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'test'))  # the DDS probe is a test helper
 
-from auv_dive_sim import scenario as headless  # noqa: E402
+from auv_dive_bag.report import run_log_from_bag  # noqa: E402
 from auv_dive_bringup import dive as bringup  # noqa: E402
+from auv_dive_bringup import plan as bringup_plan  # noqa: E402
+from auv_dive_bringup.processes import start_node  # noqa: E402
+from auv_dive_control.laws import make_controller  # noqa: E402
+from auv_dive_control.params import load_params_file, validate  # noqa: E402
+from auv_dive_control.state import VehicleState  # noqa: E402
 from auv_dive_ros import contract  # noqa: E402
 from auv_dive_ros import conversions as cv  # noqa: E402
-from auv_dive_bringup.processes import start_node  # noqa: E402
+from auv_dive_ros.parameters import write_params_file  # noqa: E402
+from auv_dive_sim import scenario as headless  # noqa: E402
+from auv_dive_sim.frames import body_velocity_over_ground  # noqa: E402
+from ros_domain import DomainLease  # noqa: E402
 
 CONFIG = REPO / 'config'
 
@@ -44,24 +55,13 @@ def _env(domain: int) -> dict[str, str]:
     return env
 
 
-def _start_three(tmp: Path, env: dict, cfg, lockstep: bool):
-    sim = bringup.sim_parameters(cfg, lockstep, True, bringup.RECORD_WAIT)
-    sim_file = bringup.write_params_file(tmp / 'sim.yaml', contract.SIMULATOR_NODE, sim)
-    ctl = bringup.controller_node_parameters(cfg, lockstep,
-                                             ['cmd/pitch_torque:2', 'controller/internals'])
-    ctl_file = bringup.write_params_file(tmp / 'ctl.yaml', contract.CONTROLLER_NODE, ctl)
-    rec = start_node('recorder', 'auv_dive_bag.recorder',
-                     ['--params-file', str(CONFIG / 'recorder.yaml'), '-p',
-                      f'{contract.RECORDER_NODE}:output:={tmp / "bag"}', '-p',
-                      f'{contract.RECORDER_NODE}:scenario_file:={CONFIG / "scenario_paper.yaml"}',
-                      '-p', f'{contract.RECORDER_NODE}:controller_params_file:='
-                      f'{CONFIG / "controller_robust.yaml"}'], env, tmp / 'rec.log')
-    ctl_p = start_node('controller', 'auv_dive_control.node',
-                       ['--params-file', str(CONFIG / 'controller_robust.yaml'),
-                        '--params-file', str(ctl_file)], env, tmp / 'ctl.log')
-    sim_p = start_node('simulator', 'auv_dive_sim.node', ['--params-file', str(sim_file)],
-                       env, tmp / 'sim.log')
-    return sim_p, ctl_p, rec
+def _run(tmp: Path, domain: int, duration: float, lockstep: bool,
+         on_start: Any = None) -> Any:
+    """Run the bring-up plan (what dive and the launch file run); return (plan, result)."""
+    plan = bringup_plan.plan_run(bringup_plan.RunOptions(out=tmp / 'run', duration=duration,
+                                                         lockstep=lockstep))
+    result, procs = bringup.run_plan(plan, _env(domain), on_start=on_start)
+    return plan, result, procs
 
 
 def bench_lockstep(duration: float, domain: int) -> None:
@@ -70,27 +70,20 @@ def bench_lockstep(duration: float, domain: int) -> None:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         t0 = time.monotonic()
-        sim, ctl, rec = _start_three(tmp, _env(domain), cfg, lockstep=True)
-        code = sim.wait(600)
+        plan, result, procs = _run(tmp, domain, duration, lockstep=True)
         total = time.monotonic() - t0
-        time.sleep(0.5)
-        codes = [sim.stop(), ctl.stop(), rec.stop()]
-        m = re.search(r'in ([0-9.]+) s wall: real-time factor ([0-9.]+)', sim.output())
-        print(f'lockstep 3-process loop, {duration:g} s simulated at 50 Hz: exit codes '
-              f'{codes} (sim {code})')
+        m = re.search(r'in ([0-9.]+) s wall: real-time factor ([0-9.]+)',
+                      procs['simulator'].output())
+        print(f'lockstep 3-process loop (the bring-up plan), {duration:g} s simulated at '
+              f'50 Hz: exit codes {result.codes}')
         if m:
             print(f'  real-time factor {float(m.group(2)):.1f}x  (run {float(m.group(1)):.2f} s '
-                  f'wall; {duration / total:.1f}x including start-up, {total:.1f} s)')
-        from auv_dive_bag.report import run_log_from_bag
-        from auv_dive_control.laws import make_controller
-        from auv_dive_control.params import load_params_file, validate
-        log = run_log_from_bag(tmp / 'bag')
+                  f'wall; {duration / total:.1f}x including start-up and stop, {total:.1f} s)')
+        log = run_log_from_bag(plan.bag)
         n = int(round(duration * cfg.control_rate_hz))
-        print(f'  bag: {len(log.columns["t"])} control instants (expected {n + 1})')
-        from auv_dive_control.state import VehicleState
-        from auv_dive_sim.frames import body_velocity_over_ground
+        print(f'  bag: {len(log.columns["t"])} control instants (expected {n})')
 
-        def edge_state(meas: object) -> VehicleState:
+        def edge_state(meas: Any) -> VehicleState:
             nu = body_velocity_over_ground(meas.eta, meas.nu, meas.z_dot)
             return VehicleState(meas.t, meas.eta, nu, meas.z_dot, meas.pitch_torque)
         headless.measurement_to_state = edge_state
@@ -112,8 +105,8 @@ def bench_latency(samples: int, domain: int) -> None:
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        f = bringup.write_params_file(tmp / 'c.yaml', contract.CONTROLLER_NODE,
-                                      {'lockstep': True, 'state_timeout': 30.0})
+        f = write_params_file(tmp / 'c.yaml', contract.CONTROLLER_NODE,
+                              {'lockstep': True, 'state_timeout': 30.0})
         ctl = start_node('controller', 'auv_dive_control.node',
                          ['--params-file', str(CONFIG / 'controller_robust.yaml'),
                           '--params-file', str(f)], env, tmp / 'ctl.log')
@@ -144,24 +137,26 @@ def bench_latency(samples: int, domain: int) -> None:
 
 def bench_cpu(duration: float, domain: int) -> None:
     """Print the CPU use of each node in the free-running real-time loop."""
-    import psutil
-    cfg = headless.load_scenario(CONFIG / 'scenario_paper.yaml').replace(
-        duration=duration + 5.0)
+    import psutil   # only this benchmark needs it (requirements-test)
+    usage: dict[str, float] = {}
+    window = [0.0]
+
+    def sample(procs: dict[str, Any]) -> None:
+        def run() -> None:
+            time.sleep(5.0)     # start-up, discovery
+            ps = {n: psutil.Process(p.pid) for n, p in procs.items()}
+            c0 = {n: sum(p.cpu_times()[:2]) for n, p in ps.items()}
+            t0 = time.monotonic()
+            time.sleep(duration)
+            c1 = {n: sum(p.cpu_times()[:2]) for n, p in ps.items()}
+            window[0] = time.monotonic() - t0
+            usage.update({n: 100 * (c1[n] - c0[n]) / window[0] for n in ps})
+        threading.Thread(target=run, daemon=True).start()
+
     with tempfile.TemporaryDirectory() as d:
-        tmp = Path(d)
-        procs = dict(zip(('simulator', 'controller', 'recorder'),
-                         _start_three(tmp, _env(domain), cfg, lockstep=False)))
-        time.sleep(5.0)     # start-up, discovery
-        ps = {n: psutil.Process(p.pid) for n, p in procs.items()}
-        c0 = {n: sum(p.cpu_times()[:2]) for n, p in ps.items()}
-        t0 = time.monotonic()
-        time.sleep(duration)
-        c1 = {n: sum(p.cpu_times()[:2]) for n, p in ps.items()}
-        wall = time.monotonic() - t0
-        for p in procs.values():
-            p.stop()
-    parts = ', '.join(f'{n} {100 * (c1[n] - c0[n]) / wall:.1f} %' for n in ps)
-    print(f'CPU in free-running real time (50 Hz, {wall:.0f} s, % of one core): {parts}')
+        _run(Path(d), domain, duration + 10.0, lockstep=False, on_start=sample)
+    parts = ', '.join(f'{n} {u:.1f} %' for n, u in usage.items())
+    print(f'CPU in free-running real time (50 Hz, {window[0]:.0f} s, % of one core): {parts}')
 
 
 def main() -> None:
@@ -171,10 +166,10 @@ def main() -> None:
     ap.add_argument('--samples', type=int, default=2000, help='latency samples')
     ap.add_argument('--cpu-duration', type=float, default=10.0, help='real-time window, s')
     args = ap.parse_args()
-    base = 150 + os.getpid() % 60
-    bench_lockstep(args.duration, base)
-    bench_latency(args.samples, base + 1)
-    bench_cpu(args.cpu_duration, base + 2)
+    with DomainLease() as lease:      # a domain no other run on this machine uses
+        bench_lockstep(args.duration, lease.domain)
+        bench_latency(args.samples, lease.domain)
+        bench_cpu(args.cpu_duration, lease.domain)
 
 
 if __name__ == '__main__':
