@@ -31,6 +31,7 @@ setup(
         'console_scripts': [
             'simulator = auv_dive_bringup.entry_points:simulator',
             'controller = auv_dive_bringup.entry_points:controller',
+            'controller_lifecycle = auv_dive_bringup.entry_points:controller_lifecycle',
             'headless = auv_dive_sim.scenario_cli:main',
             'dive = auv_dive_bringup.dive:main',
             'recorder = auv_dive_bringup.entry_points:recorder',

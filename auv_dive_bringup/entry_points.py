@@ -19,13 +19,18 @@ import signal
 import sys
 from types import FrameType
 
-__all__ = ['run', 'simulator', 'controller', 'recorder', 'player', 'main']
+__all__ = ['run', 'simulator', 'controller', 'controller_lifecycle', 'recorder', 'player',
+           'main']
 
-# Executable -> module with a ``main()`` (contract.NODES holds the same table; this module
+# Executable -> (module, function) (contract.NODES holds the same table; this module
 # imports nothing heavy before the handlers are in place, so it keeps its own copy and a
 # test checks the two agree).
-MODULES = {'simulator': 'auv_dive_sim.node', 'controller': 'auv_dive_control.node',
-           'recorder': 'auv_dive_bag.recorder', 'player': 'auv_dive_bag.player'}
+ENTRIES = {'simulator': ('auv_dive_sim.node', 'main'),
+           'controller': ('auv_dive_control.node', 'main'),
+           'controller_lifecycle': ('auv_dive_control.node', 'main_lifecycle'),
+           'recorder': ('auv_dive_bag.recorder', 'main'),
+           'player': ('auv_dive_bag.player', 'main')}
+MODULES = {exe: module for exe, (module, _) in ENTRIES.items()}
 
 
 _STOPS: list[int] = []
@@ -45,13 +50,14 @@ def run(executable: str) -> int:
     """Import and run the node ``executable``; 0 if stopped while it was starting."""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _note)
-    module = importlib.import_module(MODULES[executable])
+    module_name, function = ENTRIES[executable]
+    entry = getattr(importlib.import_module(module_name), function)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _interrupt)      # until the node's main loop takes them over
     try:
         if _STOPS:
             return 0
-        code = module.main()
+        code = entry()
     except KeyboardInterrupt:
         return 0
     return int(code or 0)
@@ -67,6 +73,11 @@ def controller() -> None:
     sys.exit(run('controller'))
 
 
+def controller_lifecycle() -> None:
+    """``ros2 run auv_dive controller_lifecycle`` (the managed node)."""
+    sys.exit(run('controller_lifecycle'))
+
+
 def recorder() -> None:
     """``ros2 run auv_dive recorder``."""
     sys.exit(run('recorder'))
@@ -80,8 +91,8 @@ def player() -> None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m auv_dive_bringup.entry_points EXECUTABLE [--ros-args ...]``."""
     args = sys.argv[1:] if argv is None else argv
-    if not args or args[0] not in MODULES:
-        print(f'usage: python -m auv_dive_bringup.entry_points {{{",".join(MODULES)}}} '
+    if not args or args[0] not in ENTRIES:
+        print(f'usage: python -m auv_dive_bringup.entry_points {{{",".join(ENTRIES)}}} '
               '[--ros-args ...]', file=sys.stderr)
         return 2
     return run(args[0])

@@ -59,6 +59,7 @@ class NodeSpec:
     executable: str     # ros2 run auv_dive <executable> (setup.py console_scripts)
     module: str         # python -m <module> (the venv way; same main)
     role: str
+    function: str = 'main'      # the entry function in ``module``
 
 
 NODES: tuple[NodeSpec, ...] = (
@@ -66,6 +67,8 @@ NODES: tuple[NodeSpec, ...] = (
              'REMUS 100 plant: state, fins, /clock; takes commands'),
     NodeSpec(CONTROLLER_NODE, 'controller', 'auv_dive_control.node',
              'diving law: odom in, pitch torque out'),
+    NodeSpec(CONTROLLER_NODE, 'controller_lifecycle', 'auv_dive_control.node',
+             'the same controller as a managed (lifecycle) node', 'main_lifecycle'),
     NodeSpec(RECORDER_NODE, 'recorder', 'auv_dive_bag.recorder',
              'records the recorded topics to a rosbag2 MCAP bag'),
     NodeSpec(PLAYER_NODE, 'player', 'auv_dive_bag.player',
@@ -291,7 +294,7 @@ def topic_spec(name: str) -> TopicSpec | None:
 
 
 def node_spec(name: str) -> NodeSpec:
-    """Return the NodeSpec of a node name (KeyError naming the known ones otherwise)."""
+    """Return the (first, plain) NodeSpec of a node name (KeyError naming the known ones)."""
     for spec in NODES:
         if spec.name == name:
             return spec

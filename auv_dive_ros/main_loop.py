@@ -140,7 +140,8 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             executor_factory: Callable[[Node], Any] | None = None) -> int:
     """
     Run a node process: check its params files, build it, spin it; return the exit code.
 
@@ -150,6 +151,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     A :class:`StartupError`, a params-file error (:class:`parameters.ParamsFileError`) or
     a refused parameter (from ``--params-file`` or ``-p``) prints one clear line to stderr
     and returns 1. SIGINT/SIGTERM end it cleanly with the node's exit code (0).
+    ``executor_factory(node)`` chooses the executor for the node (default: the
+    EventsExecutor on the node's context).
     """
     argv = list(sys.argv if args is None else args)
     try:
@@ -173,7 +176,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         try:
             with parameters.command_line(cmdline):
                 node = factory()
-            executor = EventsExecutor(context=node.context)
+            executor = (executor_factory(node) if executor_factory is not None
+                        else EventsExecutor(context=node.context))
             executor.add_node(node)
             signals.spinning = True
             if not signals.stop.is_set():

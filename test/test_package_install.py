@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-EXECUTABLES = ('simulator', 'controller', 'dive', 'recorder', 'player', 'bag', 'campaign',
+EXECUTABLES = ('simulator', 'controller', 'controller_lifecycle', 'dive', 'recorder', 'player',
+               'bag', 'campaign',
                'headless')
 
 

@@ -5,6 +5,7 @@ process-exit events."""
 from __future__ import annotations
 
 import ast
+import importlib
 import re
 from datetime import datetime
 from pathlib import Path
@@ -134,8 +135,10 @@ def test_every_node_has_an_installed_executable() -> None:
     for spec in contract.NODES:
         assert entries.get(spec.executable) == \
             f'auv_dive_bringup.entry_points:{spec.executable}', spec
-        assert entry_points.MODULES[spec.executable] == spec.module
-    assert set(entry_points.MODULES) == {n.executable for n in contract.NODES}
+        assert entry_points.ENTRIES[spec.executable] == (spec.module, spec.function)
+        module = importlib.import_module(spec.module)
+        assert callable(getattr(module, spec.function)), spec
+    assert set(entry_points.ENTRIES) == {n.executable for n in contract.NODES}
 
 
 def test_bad_launch_arguments_are_one_clear_error(launch_module: Any, tmp_path: Path) -> None:
