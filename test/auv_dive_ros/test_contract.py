@@ -16,9 +16,12 @@ def test_constants_come_from_the_table() -> None:
         assert getattr(contract, const) in names, const
     assert len(names) == len(contract.TOPICS)        # each topic declared once
     assert contract.ALL_TOPICS == {t.name: t.type for t in contract.TOPICS}
-    assert [n.name for n in contract.NODES] == [contract.SIMULATOR_NODE,
-                                                contract.CONTROLLER_NODE,
-                                                contract.RECORDER_NODE, contract.PLAYER_NODE]
+    assert [n.name for n in contract.NODES] == [
+        contract.SIMULATOR_NODE, contract.CONTROLLER_NODE, contract.CONTROLLER_NODE,
+        contract.RECORDER_NODE, contract.PLAYER_NODE]
+    assert [n.executable for n in contract.NODES] == [
+        'simulator', 'controller', 'controller_lifecycle', 'recorder', 'player']
+    assert contract.node_spec(contract.CONTROLLER_NODE).executable == 'controller'   # plain
 
 
 def test_only_clock_and_diagnostics_are_absolute() -> None:
