@@ -19,6 +19,7 @@ with exit code 1. Ctrl-C stops every node cleanly (bag closed, exit 0).
 """
 from __future__ import annotations
 
+import signal
 from typing import Any
 
 from launch import LaunchDescription
@@ -69,6 +70,12 @@ def plan_actions(plan: bringup_plan.Plan) -> list[Any]:
     def on_exit(label: str, ends_run: bool) -> Any:
         def handler(event: Any, context: Any) -> list[Any] | None:
             code = event.returncode
+            if code == -signal.SIGINT and context.is_shutdown:
+                # Ctrl-C landed before the node's interpreter ran any of its code (the
+                # nodes take SIGINT over from their first instruction): it was still
+                # starting, there was nothing to close.
+                return [LogInfo(msg=f'{label} ended by the Ctrl-C SIGINT (exit -2) while '
+                                'starting')]
             if code != 0:
                 msg = f'{label} exited with code {code}; the run failed'
                 raise RunFailed(msg)

@@ -273,6 +273,12 @@ def test_the_launch_ends_with_the_run_and_fails_when_a_node_dies(launch_module: 
     assert handlers['auv2/controller'](ExitEvent(0), ctx) is None
     with pytest.raises(launch_module.RunFailed, match='code -15'):
         handlers['auv1/controller'](ExitEvent(-15), ctx)
+    # Killed by the terminal's SIGINT before its interpreter ran any code: not a failure.
+    [note] = handlers['auv2/simulator'](ExitEvent(-2), ctx)
+    assert isinstance(note, LogInfo) and 'while starting' in note.kwargs['msg']
+    ctx.is_shutdown = False
+    with pytest.raises(launch_module.RunFailed, match='code -2'):
+        handlers['auv2/simulator'](ExitEvent(-2), ctx)
 
 
 def test_until_stopped_has_no_time_limit(launch_module: Any, tmp_path: Path) -> None:
