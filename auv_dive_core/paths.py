@@ -24,6 +24,7 @@ def config_dirs() -> list[Path]:
     dirs: list[Path] = []
     if os.environ.get('AMENT_PREFIX_PATH'):
         try:
+            # optional: only a ROS install (or the ROS wheels) has the ament index
             from ament_index_python.packages import get_package_share_directory
             dirs.append(Path(get_package_share_directory(PACKAGE)) / 'config')
         except (ImportError, LookupError, ValueError, OSError):

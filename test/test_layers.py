@@ -7,7 +7,7 @@
 * the cores (layers 0-2) import neither rclpy nor a ROS message package;
 * imports at module top: a lazy import (inside a function or class) only of an optional
   heavy dependency (matplotlib, dask, distributed, pyarrow, pandas; the optional MCAP
-  codecs zstandard, lz4), with a comment why on its line or the line above; never of an
+  codecs zstandard, lz4; ament_index_python, present only on a ROS install), with a comment why on its line or the line above; never of an
   auv_dive package;
 * test-only helpers live under test/: no package module imports pytest or a test helper.
 
@@ -31,7 +31,8 @@ ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'ge
                 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'lifecycle_msgs',
                 'rosidl_runtime_py', 'launch', 'launch_ros', 'unique_identifier_msgs',
                 'action_msgs', 'composition_interfaces'}
-OPTIONAL_HEAVY = {'matplotlib', 'dask', 'distributed', 'pyarrow', 'pandas', 'zstandard', 'lz4'}
+OPTIONAL_HEAVY = {'matplotlib', 'dask', 'distributed', 'pyarrow', 'pandas', 'zstandard', 'lz4',
+                  'ament_index_python'}   # the last: only on a ROS install
 TEST_ONLY = {'pytest', 'ros_probe', 'ros_domain', 'fake_launch', 'conftest', '_pytest'}
 
 
