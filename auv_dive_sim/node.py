@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import signal
 import sys
 import time
 from typing import Any, Callable, Mapping, NamedTuple
@@ -47,7 +46,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from auv_dive_ros import conversions as cv
 from auv_dive_ros import contract
 from auv_dive_ros.parameters import NodeParam, ParameterSet, undeclared_overrides
-from auv_dive_ros.main_loop import StartupError, parse_wait_spec, run_node
+from auv_dive_ros.main_loop import StartupError, parse_wait_spec, run_node, wait_key
 from auv_dive_core.errors import ConfigError
 from auv_dive_sim.plant import ActuatorCommand, Plant, SimConfig
 
@@ -382,7 +381,7 @@ class SimulatorNode(Node):
                 contract.SIM_TRUTH: self._truth_pub, contract.DIAGNOSTICS: self._diag_pub}
         if self._clock_pub is not None:
             pubs[contract.CLOCK] = self._clock_pub
-        self._pubs = {name.lstrip('/'): pub for name, pub in pubs.items()}
+        self._pubs = {wait_key(name): pub for name, pub in pubs.items()}
         self._need = parse_wait_spec(p['wait_for_subscribers'])
         unknown = [t for t in self._need if t not in self._pubs]
         if unknown:
@@ -416,8 +415,6 @@ class SimulatorNode(Node):
         self._make_watchdog(p['command_timeout'])
         self.create_timer(1.0, self._guard(self._heartbeat), clock=self._steady)
         self._update_health(force=True)
-        global _node_built
-        _node_built = True
         self.get_logger().info(
             f'{"lockstep" if self.lockstep else "free-running"}, control period '
             f'{self.period} s, dt {self.config.dt} s, actuator {self.config.actuator_mode}, '
@@ -425,20 +422,16 @@ class SimulatorNode(Node):
 
     def _guard(self, callback: Callable[..., None]) -> Callable[..., None]:
         """
-        Wrap a callback so a shutdown arriving in the middle of it ends quietly.
+        Wrap a callback so a context shut down in the middle of it ends quietly.
 
-        SIGINT / SIGTERM shut the context down from the signal handler, possibly while a
-        callback publishes; rclpy then raises from ``publish`` (or the KeyboardInterrupt
-        of SIGINT surfaces inside the callback) and the executor would log FATAL and a
-        traceback. Here the interrupt completes ``done`` (the spin loop ends, exit 0) and
-        an error after shutdown is dropped; any other error propagates.
+        ``run_node`` stops on SIGINT/SIGTERM without raising inside callbacks; a context
+        shut down by someone else (rclpy's own signal handlers, another thread) while a
+        callback publishes makes ``publish`` raise, and the executor would log FATAL and
+        a traceback. Such an error after shutdown is dropped; any other error propagates.
         """
         def run(*args: Any) -> None:
             try:
                 callback(*args)
-            except KeyboardInterrupt:
-                if not self.done.done():
-                    self.done.set_result(self.exit_code)
             except Exception:
                 if self.context.ok():
                     raise
@@ -846,25 +839,8 @@ class SimulatorNode(Node):
         self._diag_pub.publish(cv.diagnostic_array(self.plant.t, [st]))
 
 
-_node_built = False     # set once a SimulatorNode exists: rclpy then owns SIGINT
-
-
-def _on_sigint(signum: int, frame: Any) -> None:
-    """
-    Python-level SIGINT handler, installed before ``rclpy.init``.
-
-    rclpy's own handler shuts the context down (the spin loop then ends, exit 0) and chains
-    to this one. Python's default would then raise KeyboardInterrupt wherever the main
-    thread happens to be, even inside a callback (the executor logs FATAL and a traceback);
-    here the interrupt is raised only before the node exists.
-    """
-    if not _node_built:
-        raise KeyboardInterrupt
-
-
 def main(args: list[str] | None = None) -> None:
     """Entry point: ``python -m auv_dive_sim.node --ros-args --params-file f.yaml``."""
-    signal.signal(signal.SIGINT, _on_sigint)
     sys.exit(run_node(SimulatorNode, args))
 
 
