@@ -7,7 +7,7 @@ Batched closed loop: many drawn plants and their control laws stepped together.
 at once: the REMUS 100 model goes through `auv_dive_sim.remus100.derivatives_batch`
 (numpy arrays of shape (n,)), the fins, speed hold and current follow
 `auv_dive_sim.plant.Plant.step` element-wise, and the laws are the batch laws of
-`auv_dive_control.batch_laws` (one per controller file of the batch, stepping all its
+`auv_dive_control.laws.make_batch_controller` (one per controller file of the batch, all its
 vehicles at once). Sensor noise keeps one generator per vehicle (drawn in blocks of
 `NOISE_BLOCK` control steps: the same stream as `SensorNoise.apply`); the run logs are
 preallocated (steps, n) columns, turned into one `RunLog` per vehicle for the metrics at
@@ -236,7 +236,7 @@ def _group_order(tasks: Sequence[Any]) -> tuple[list[int], list[tuple[int, int]]
 
 def _loop(tasks: Sequence[Any]) -> list[Any]:
     """Run tasks sharing one timing in lockstep; return one `RunOutcome` per task."""
-    from auv_dive_control.batch_laws import make_batch_controller
+    from auv_dive_control.laws import make_batch_controller
     from auv_dive_control.runlog import RunLog
     from auv_dive_sim.scenario import make_plant
     from auv_dive_sim.remus100 import derivatives_batch
@@ -288,10 +288,11 @@ def _loop(tasks: Sequence[Any]) -> list[Any]:
             for sl, law, from_ints, metric_ints in laws:
                 tau[sl] = law.step(eta_in[:, sl], nu_in[:, sl], z_dot_in[sl], ref, tc,
                                    ach_in[sl])
+                last = law.internals()
                 for c, j in from_ints:
-                    cols[c][k, sl] = law._last[j]
+                    cols[c][k, sl] = last[j]
                 for j, log in metric_ints.values():
-                    log[k] = law._last[j]
+                    log[k] = last[j]
             e_z = eta[2] - ref.z_d
             shared['t'][k], shared['z_d'][k], shared['z_d_dot'][k] = t, ref.z_d, ref.z_d_dot
             for c, v in (('z', eta[2]), ('z_dot', z_dot), ('theta', eta[4]), ('q', nu_g[4]),

@@ -10,17 +10,21 @@ measured depth rate and an implicit correction (tune-notes section 1)::
 
 Depth noise above ``omega`` is attenuated (white noise of std s leaves
 ``s sqrt(a / (2 - a))``) while a depth ramp with an exact ``z'`` passes without lag.
-Pure numpy/float arithmetic: :func:`complementary_step` works element-wise on arrays.
+
+:func:`depth_filter_step` is the explicit-state update the laws use (floats for one
+vehicle or (n,) arrays for a batch); :class:`DepthFilter` wraps it with its state for
+one vehicle.
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Generic, NamedTuple
 
-__all__ = ['DepthFilter', 'complementary_step']
+from auv_dive_core.backend import V
+
+__all__ = ['DepthFilter', 'DepthFilterState', 'complementary_step', 'depth_filter_step']
 
 
-def complementary_step(z_f: Any, zdot_prev: Any, z: Any, z_dot: Any, omega: float,
-                       dt: float) -> Any:
+def complementary_step(z_f: V, zdot_prev: V, z: V, z_dot: V, omega: float, dt: float) -> V:
     """
     Advance the filtered depth ``z_f`` (m) by one step of ``dt`` s.
 
@@ -29,7 +33,31 @@ def complementary_step(z_f: Any, zdot_prev: Any, z: Any, z_dot: Any, omega: floa
     """
     zp = z_f + 0.5 * dt * (zdot_prev + z_dot)
     a = omega * dt / (1.0 + omega * dt)
-    return zp + a * (z - zp)
+    out: V = zp + a * (z - zp)    # (numpy types float * array as Any)
+    return out
+
+
+class DepthFilterState(NamedTuple, Generic[V]):
+    """Filter state: ``z_f`` (m), ``zdot_prev`` (m/s), whether ``z_f`` holds a value."""
+
+    z_f: V
+    zdot_prev: V
+    initialised: bool
+
+
+def depth_filter_step(s: DepthFilterState[V], z: V, z_dot: V, omega: float, dt: float,
+                      enabled: bool) -> tuple[DepthFilterState[V], V]:
+    """
+    One filter step: return ``(new_state, depth the law uses)``.
+
+    The depth used is ``z_f`` when ``enabled`` (the first enabled step starts at the
+    measured ``z``), else ``z`` unchanged. Once initialised, ``zdot_prev`` is recorded
+    on every step, also while disabled (re-enabling continues from it).
+    """
+    if not enabled:        # zdot_prev is read only once initialised: no copy needed before
+        return (DepthFilterState(s.z_f, z_dot, True) if s.initialised else s), z
+    z_f = complementary_step(s.z_f, s.zdot_prev, z, z_dot, omega, dt) if s.initialised else z
+    return DepthFilterState(z_f, z_dot, True), z_f
 
 
 class DepthFilter:
@@ -42,36 +70,39 @@ class DepthFilter:
 
     def reset(self) -> None:
         """Forget the state: the next enabled step starts at the measured depth."""
-        self.z_f = 0.0
-        self.zdot_prev = 0.0
-        self.initialised = False
+        self.state: DepthFilterState[float] = DepthFilterState(0.0, 0.0, False)
+
+    @property
+    def z_f(self) -> float:
+        """Filtered depth, m."""
+        return self.state.z_f
+
+    @property
+    def zdot_prev(self) -> float:
+        """Depth rate of the last step, m/s."""
+        return self.state.zdot_prev
+
+    @property
+    def initialised(self) -> bool:
+        """Whether ``z_f`` holds a value."""
+        return self.state.initialised
 
     def step(self, z: float, z_dot: float, dt: float) -> float:
         """
         Return the depth (m) the law should use: ``z_f`` if enabled, else ``z`` unchanged.
 
         ``z``: measured depth (m), ``z_dot``: measured depth rate (m/s), ``dt``: s.
-        ``zdot_prev`` is recorded on every step, also when disabled.
         """
-        out = z
-        if self.enabled:
-            if self.initialised:
-                self.z_f = complementary_step(self.z_f, self.zdot_prev, z, z_dot,
-                                              self.omega, dt)
-            else:
-                self.z_f = z
-                self.initialised = True
-            out = self.z_f
-        self.zdot_prev = z_dot
+        self.state, out = depth_filter_step(self.state, float(z), float(z_dot), self.omega,
+                                            float(dt), self.enabled)
         return out
 
-    def get_state(self) -> dict:
+    def get_state(self) -> dict[str, Any]:
         """Return the state as ``{'z_f', 'zdot_prev', 'z_f_initialised'}``."""
         return {'z_f': self.z_f, 'zdot_prev': self.zdot_prev,
                 'z_f_initialised': self.initialised}
 
-    def set_state(self, state: dict) -> None:
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state` (extra keys are ignored)."""
-        self.z_f = state['z_f']
-        self.zdot_prev = state['zdot_prev']
-        self.initialised = bool(state['z_f_initialised'])
+        self.state = DepthFilterState(float(state['z_f']), float(state['zdot_prev']),
+                                      bool(state['z_f_initialised']))

@@ -17,20 +17,121 @@ an ``if`` on a value. Results of the two backends agree to rounding (``math`` ag
 pairwise order, so a vehicle's result does not depend on the size or composition of its
 batch.
 
+Typing: :class:`ArrayNamespace` ``[V]`` is the protocol both backends satisfy, with ``V``
+the per-vehicle value type (``float`` for :data:`SCALAR`, ``np.ndarray`` for a batch); a
+function written as ``def f(x: V, xp: ArrayNamespace[V]) -> V`` is type-checked by mypy
+once for each backend. A per-vehicle condition (mask) is a ``V`` too (``bool`` is a
+``float`` to the type checker), or a plain ``bool`` shared by every vehicle.
+
 Values passed into the scalar backend must be Python floats (``float(x)``): a numpy
 scalar would silently make every following operation about three times slower.
 """
 from __future__ import annotations
 
+import builtins
 import math
-from typing import Any, Union
+from typing import TYPE_CHECKING, Any, Protocol, Sequence, TypeVar, Union
 
 import numpy as np
 
-__all__ = ['Backend', 'ScalarBackend', 'ArrayBackend', 'SCALAR', 'batch', 'Num']
+__all__ = ['Backend', 'ScalarBackend', 'ArrayBackend', 'ArrayNamespace', 'SCALAR', 'batch',
+           'Num', 'V']
 
 #: a per-vehicle quantity: a float (scalar backend) or an (n,) array (batch backend)
 Num = Union[float, np.ndarray]
+
+#: the per-vehicle value type of one backend (float for SCALAR, np.ndarray for a batch)
+V = TypeVar('V', float, np.ndarray)
+
+
+class ArrayNamespace(Protocol[V]):
+    """The operations a law may use; ``V`` is the backend's per-vehicle value type."""
+
+    @property
+    def n(self) -> int | None:
+        """Vehicles in the batch (None: the scalar backend)."""
+
+    @property
+    def name(self) -> str:
+        """``'scalar'`` or ``'batch'``."""
+
+    def tanh(self, x: V, /) -> V:
+        """Element-wise tanh."""
+
+    def sqrt(self, x: V, /) -> V:
+        """Element-wise square root."""
+
+    def exp(self, x: V, /) -> V:
+        """Element-wise exponential."""
+
+    def sin(self, x: V, /) -> V:
+        """Element-wise sine."""
+
+    def cos(self, x: V, /) -> V:
+        """Element-wise cosine."""
+
+    def abs(self, x: V, /) -> V:
+        """Element-wise absolute value."""
+
+    def where(self, cond: V | bool, a: V, b: V, /) -> V:
+        """``a`` where ``cond`` else ``b``."""
+
+    def clip(self, x: V, lo: float, hi: float, /) -> V:
+        """Clip to ``[lo, hi]``; NaN passes through."""
+
+    def minimum(self, a: V, b: V | float, /) -> V:
+        """Element-wise minimum."""
+
+    def maximum(self, a: V, b: V | float, /) -> V:
+        """Element-wise maximum."""
+
+    def logical_and(self, a: V | bool, b: V | bool, /) -> V | bool:
+        """Per-vehicle ``a and b``."""
+
+    def logical_or(self, a: V | bool, b: V | bool, /) -> V | bool:
+        """Per-vehicle ``a or b``."""
+
+    def logical_not(self, a: V | bool, /) -> V | bool:
+        """Per-vehicle ``not a``."""
+
+    def any(self, mask: V | bool, /) -> bool:
+        """Whether the condition holds for any vehicle."""
+
+    def all(self, mask: V | bool, /) -> bool:
+        """Whether the condition holds for every vehicle."""
+
+    def dot(self, w: np.ndarray, v: np.ndarray, /) -> V:
+        """``w^T v`` over the leading axis of two per-vehicle vectors."""
+
+    def full(self, value: float, /) -> V:
+        """A per-vehicle scalar filled with ``value``."""
+
+    def full_vector(self, value: float, k: int, /) -> np.ndarray:
+        """A per-vehicle (k,) / (k, n) vector filled with ``value``."""
+
+    def outer(self, a: np.ndarray, b: np.ndarray, /) -> np.ndarray:
+        """Per-vehicle ``a b^T``."""
+
+    def matvec(self, m: np.ndarray, v: np.ndarray, /) -> np.ndarray:
+        """Per-vehicle ``m v``."""
+
+    def kron(self, a: np.ndarray, b: np.ndarray, /) -> np.ndarray:
+        """Per-vehicle Kronecker product of two vectors (``np.kron`` order)."""
+
+    def stack(self, values: Sequence[V], /) -> np.ndarray:
+        """A per-vehicle vector of per-vehicle scalars."""
+
+    def concat(self, vectors: Sequence[np.ndarray], /) -> np.ndarray:
+        """Per-vehicle vectors joined along the leading axis."""
+
+    def entries(self, v: np.ndarray, idx: Sequence[int], /) -> list[V]:
+        """Entries ``idx`` of a per-vehicle vector, as per-vehicle scalars."""
+
+    def scalar(self, x: Any, /) -> V:
+        """Coerce an input to the per-vehicle scalar type."""
+
+    def vector(self, x: Any, k: int, /) -> np.ndarray:
+        """Coerce an input to a fresh per-vehicle (k,) / (k, n) vector."""
 
 
 class ScalarBackend:
@@ -43,6 +144,7 @@ class ScalarBackend:
     exp = staticmethod(math.exp)
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
+    abs = staticmethod(builtins.abs)
     isfinite = staticmethod(math.isfinite)
 
     @staticmethod
@@ -66,6 +168,21 @@ class ScalarBackend:
         return a if a > b else b
 
     @staticmethod
+    def logical_and(a: Any, b: Any) -> bool:
+        """``a and b`` of two conditions."""
+        return bool(a) and bool(b)
+
+    @staticmethod
+    def logical_or(a: Any, b: Any) -> bool:
+        """``a or b`` of two conditions."""
+        return bool(a) or bool(b)
+
+    @staticmethod
+    def logical_not(a: Any) -> bool:
+        """``not a``."""
+        return not a
+
+    @staticmethod
     def any(mask: Any) -> bool:
         """Whether the (per-vehicle) condition holds for any vehicle."""
         return bool(mask)
@@ -86,6 +203,11 @@ class ScalarBackend:
         return float(value) if k is None else np.full(k, float(value))
 
     @staticmethod
+    def full_vector(value: float, k: int) -> np.ndarray:
+        """A (k,) vector filled with ``value``."""
+        return np.full(k, float(value))
+
+    @staticmethod
     def outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """``a b^T``: (k,), (m,) -> (k, m)."""
         out: np.ndarray = np.multiply.outer(a, b)
@@ -98,30 +220,115 @@ class ScalarBackend:
         return out
 
     @staticmethod
+    def kron(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Kronecker product of two vectors: (k,), (m,) -> (k m,) (``np.kron`` order)."""
+        out: np.ndarray = np.multiply.outer(a, b).reshape(-1)
+        return out
+
+    @staticmethod
+    def stack(values: Sequence[float]) -> np.ndarray:
+        """A vector of per-vehicle scalars: k floats -> (k,)."""
+        return np.array(values, dtype=float)
+
+    @staticmethod
+    def concat(vectors: Sequence[np.ndarray]) -> np.ndarray:
+        """Vectors joined along the leading axis: (k1,), (k2,) ... -> (k1 + k2 + ...,)."""
+        return np.concatenate(vectors)
+
+    @staticmethod
+    def entries(v: np.ndarray, idx: Sequence[int]) -> list[float]:
+        """Entries ``idx`` of a vector as Python floats."""
+        out: list[float] = v.take(idx).tolist()
+        return out
+
+    @staticmethod
     def scalar(x: Any) -> float:
         """Coerce an input to the per-vehicle scalar type (a Python float)."""
         return float(x)
+
+    @staticmethod
+    def vector(x: Any, k: int) -> np.ndarray:
+        """Coerce an input to a fresh (k,) float vector (a copy)."""
+        out = np.array(x, dtype=float)
+        if out.shape != (k,):
+            msg = f'expected a vector of shape ({k},), got {out.shape}'
+            raise ValueError(msg)
+        return out
 
 
 class ArrayBackend:
     """``n`` vehicles: per-vehicle values (n,) arrays, vectors (k, n) arrays."""
 
     name = 'batch'
-    tanh = staticmethod(np.tanh)
-    sqrt = staticmethod(np.sqrt)
-    exp = staticmethod(np.exp)
-    sin = staticmethod(np.sin)
-    cos = staticmethod(np.cos)
     isfinite = staticmethod(np.isfinite)
-    where = staticmethod(np.where)
-    minimum = staticmethod(np.minimum)
-    maximum = staticmethod(np.maximum)
 
     def __init__(self, n: int) -> None:
         if int(n) < 1:
             msg = f'a batch needs n >= 1 vehicles, got {n}'
             raise ValueError(msg)
         self.n = int(n)
+
+    # Typed wrappers (a ufunc does not satisfy the protocol for mypy); the call costs
+    # about 0.1 us, nothing against the array work of a batch.
+    @staticmethod
+    def tanh(x: np.ndarray) -> np.ndarray:
+        """Element-wise tanh."""
+        return np.asarray(np.tanh(x))
+
+    @staticmethod
+    def sqrt(x: np.ndarray) -> np.ndarray:
+        """Element-wise square root."""
+        return np.asarray(np.sqrt(x))
+
+    @staticmethod
+    def exp(x: np.ndarray) -> np.ndarray:
+        """Element-wise exponential."""
+        return np.asarray(np.exp(x))
+
+    @staticmethod
+    def sin(x: np.ndarray) -> np.ndarray:
+        """Element-wise sine."""
+        return np.asarray(np.sin(x))
+
+    @staticmethod
+    def cos(x: np.ndarray) -> np.ndarray:
+        """Element-wise cosine."""
+        return np.asarray(np.cos(x))
+
+    @staticmethod
+    def abs(x: np.ndarray) -> np.ndarray:
+        """Element-wise absolute value."""
+        return np.asarray(np.abs(x))
+
+    @staticmethod
+    def where(cond: Any, a: Any, b: Any) -> Any:
+        """``a`` where ``cond`` else ``b``, element-wise (``np.where``)."""
+        return np.where(cond, a, b)
+
+    @staticmethod
+    def minimum(a: Any, b: Any) -> Any:
+        """Element-wise minimum."""
+        return np.minimum(a, b)
+
+    @staticmethod
+    def maximum(a: Any, b: Any) -> Any:
+        """Element-wise maximum."""
+        return np.maximum(a, b)
+
+    @staticmethod
+    def logical_and(a: Any, b: Any) -> Any:
+        """Element-wise ``a and b``."""
+        return np.logical_and(a, b)
+
+    @staticmethod
+    def logical_or(a: Any, b: Any) -> Any:
+        """Element-wise ``a or b``."""
+        return np.logical_or(a, b)
+
+    @staticmethod
+    def logical_not(a: Any) -> Any:
+        """Element-wise ``not a``."""
+        return np.logical_not(a)
 
     @staticmethod
     def clip(x: Any, lo: Any, hi: Any) -> Any:
@@ -131,12 +338,12 @@ class ArrayBackend:
     @staticmethod
     def any(mask: Any) -> bool:
         """Whether the condition holds for any vehicle."""
-        return bool(np.any(mask))
+        return bool(mask.any()) if type(mask) is np.ndarray else bool(np.any(mask))
 
     @staticmethod
     def all(mask: Any) -> bool:
         """Whether the condition holds for every vehicle."""
-        return bool(np.all(mask))
+        return bool(mask.all()) if type(mask) is np.ndarray else bool(np.all(mask))
 
     @staticmethod
     def dot(w: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -161,6 +368,10 @@ class ArrayBackend:
         shape = (self.n,) if k is None else (k, self.n)
         return np.full(shape, float(value))
 
+    def full_vector(self, value: float, k: int) -> np.ndarray:
+        """A per-vehicle (k, n) array filled with ``value``."""
+        return np.full((k, self.n), float(value))
+
     @staticmethod
     def outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Per-vehicle ``a b^T``: (k, n), (m, n) -> (k, m, n)."""
@@ -173,9 +384,43 @@ class ArrayBackend:
         out: np.ndarray = np.einsum('ijn,jn->in', m, v)
         return out
 
+    @staticmethod
+    def kron(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Per-vehicle Kronecker product: (k, n), (m, n) -> (k m, n) (``np.kron`` order)."""
+        out: np.ndarray = (a[:, None, :] * b[None, :, :]).reshape(-1, a.shape[-1])
+        return out
+
+    def stack(self, values: Sequence[Any]) -> np.ndarray:
+        """A vector of per-vehicle scalars: k (n,) arrays (or floats) -> (k, n)."""
+        return np.stack([np.broadcast_to(np.asarray(v, dtype=float), (self.n,))
+                         for v in values])
+
+    @staticmethod
+    def concat(vectors: Sequence[np.ndarray]) -> np.ndarray:
+        """Per-vehicle vectors joined along the leading axis: (k1, n), (k2, n) -> (k, n)."""
+        return np.concatenate(vectors, axis=0)
+
+    @staticmethod
+    def entries(v: np.ndarray, idx: Sequence[int]) -> list[np.ndarray]:
+        """Entries ``idx`` of a per-vehicle (k, n) vector as (n,) rows."""
+        return list(v[list(idx)])
+
     def scalar(self, x: Any) -> np.ndarray:
-        """Coerce an input to a per-vehicle (n,) float array (broadcasting a float)."""
-        return np.broadcast_to(np.asarray(x, dtype=float), (self.n,)).copy()
+        """Coerce an input to a fresh per-vehicle (n,) float array (broadcasting a float)."""
+        if isinstance(x, (float, int)):
+            return np.full(self.n, float(x))
+        out = np.array(x, dtype=float)
+        if out.shape != (self.n,):
+            out = np.broadcast_to(out, (self.n,)).copy()
+        return out
+
+    def vector(self, x: Any, k: int) -> np.ndarray:
+        """Coerce an input to a fresh per-vehicle (k, n) float array (a copy)."""
+        out = np.array(x, dtype=float)
+        if out.shape != (k, self.n):
+            msg = f'expected an array of shape ({k}, {self.n}), got {out.shape}'
+            raise ValueError(msg)
+        return out
 
 
 Backend = Union[ScalarBackend, ArrayBackend]
@@ -187,3 +432,11 @@ SCALAR = ScalarBackend()
 def batch(n: int) -> ArrayBackend:
     """Return the backend for ``n`` vehicles stepped together."""
     return ArrayBackend(n)
+
+
+def _conforms(scalar: ArrayNamespace[float], vector: ArrayNamespace[np.ndarray]) -> None:
+    """Never called: lets mypy check that both backends satisfy :class:`ArrayNamespace`."""
+
+
+if TYPE_CHECKING:  # a static check only
+    _conforms(SCALAR, batch(1))

@@ -1,7 +1,10 @@
 """Benchmark: microseconds per controller step, and closed-loop simulated s per wall s.
 
-Prints figures (no assertions); targets: <= 30 us per ``robust`` step with the full
-68-entry basis. Run: ``python bench/bench_controller.py``.
+Prints figures (no assertions); target: <= 20 us per ``robust`` step with the full
+68-entry basis (issue 9). Step times are the best of a few repeats, in wall and in CPU time
+of this process (the CPU figure is less disturbed by other jobs on a shared machine); the
+batch figure is one ``make_batch_controller`` step of n vehicles (the campaign path).
+Run: ``python bench/bench_controller.py``.
 """
 from __future__ import annotations
 
@@ -10,8 +13,9 @@ import time
 import numpy as np
 
 from auv_dive_control.basis import Basis, phi_reference
-from auv_dive_control.laws import make_controller
+from auv_dive_control.laws import law_names, make_batch_controller, make_controller
 from auv_dive_control.reference import SinusoidReference
+from auv_dive_sim.plant import ActuatorCommand
 from auv_dive_sim.scenario import (ScenarioConfig, make_plant, measurement_to_state,
                                    run_scenario)
 
@@ -22,7 +26,6 @@ def _states(n: int) -> list:
     plant = make_plant(cfg)
     ctrl = make_controller({'law': 'robust'})
     ref = SinusoidReference()
-    from auv_dive_sim.plant import ActuatorCommand
     out = []
     for _ in range(n):
         s = measurement_to_state(plant.measure())
@@ -33,16 +36,43 @@ def _states(n: int) -> list:
 
 
 def bench_steps(states: list, repeats: int = 3) -> None:
-    for law in ('robust', 'paper', 'backstepping', 'pid'):
-        best = float('inf')
+    for law in law_names():
+        best = best_cpu = float('inf')
         for _ in range(repeats):
             c = make_controller({'law': law})
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for s, r in states:
                 c.step(s, r, 0.02)
             best = min(best, (time.perf_counter() - t0) / len(states))
-        print(f'step  {law:<13} {best * 1e6:7.1f} us/step  (best of {repeats} x '
-              f'{len(states)} steps)')
+            best_cpu = min(best_cpu, (time.process_time() - c0) / len(states))
+        print(f'step  {law:<13} {best * 1e6:7.1f} us/step wall, {best_cpu * 1e6:7.1f} us CPU '
+              f'(best of {repeats} x {len(states)} steps)')
+
+
+def bench_batch(n: int = 64, steps: int = 500, repeats: int = 3) -> None:
+    """One batch step of n vehicles (random-walk states), as the batched campaign does."""
+    rng = np.random.default_rng(0)
+    eta = np.zeros((steps, 6, n))
+    nu = np.zeros((steps, 6, n))
+    eta[:, 2] = 10.0 + 0.5 * rng.standard_normal((steps, n))
+    eta[:, 4] = 0.1 * rng.standard_normal((steps, n))
+    nu[:, 0] = 1.54
+    nu[:, 4] = 0.05 * rng.standard_normal((steps, n))
+    z_dot = 0.1 * rng.standard_normal((steps, n))
+    ach = rng.standard_normal((steps, n))
+    ref = SinusoidReference()
+    refs = [ref(0.02 * k) for k in range(steps)]
+    for law in law_names():
+        best = float('inf')
+        for _ in range(repeats):
+            b = make_batch_controller({'law': law}, n)
+            c0 = time.process_time()
+            for k in range(steps):
+                b.step(eta[k], nu[k], z_dot[k], refs[k], 0.02, ach[k])
+                b.internals()
+            best = min(best, (time.process_time() - c0) / steps)
+        print(f'batch {law:<13} {best * 1e6:7.1f} us CPU per step of {n} vehicles '
+              f'({best * 1e6 / n:5.2f} us per vehicle, with internals())')
 
 
 def bench_basis(n: int = 20000) -> None:
@@ -72,6 +102,7 @@ def bench_closed_loop(duration: float = 60.0) -> None:
 def main() -> None:
     states = _states(3000)
     bench_steps(states)
+    bench_batch()
     bench_basis()
     bench_closed_loop()
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from auv_dive_control.basis import BASIS_NAMES, BASIS_SIZE, Basis, phi_reference
 
@@ -40,3 +41,18 @@ def test_planar_diving_nonzero_entries() -> None:
     phi = basis.evaluate(0.0, 0.3, np.array([1.54, 0, 0.05, 0, 0.1, 0]),
                          np.array([0.01, 0, 0.02, 0, 0.02, 0]))
     assert np.count_nonzero(phi) == 3 + 3 + 9 + 3 + 9        # 27 of 68
+
+
+def test_batch_basis_equals_kron_basis_per_vehicle() -> None:
+    """Basis(n) fills (68, n): column i is (4.1) of vehicle i."""
+    n = 6
+    rng = np.random.default_rng(2)
+    roll, pitch = rng.normal(0, 0.3, n), rng.normal(0, 0.3, n)
+    nu, nu_dot = rng.normal(0, 1, (6, n)), rng.normal(0, 1, (6, n))
+    phi = Basis(n).evaluate(roll, pitch, nu, nu_dot)
+    assert phi.shape == (BASIS_SIZE, n)
+    for i in range(n):
+        np.testing.assert_allclose(phi[:, i], phi_reference(roll[i], pitch[i], nu[:, i],
+                                                            nu_dot[:, i]), rtol=1e-15)
+    with pytest.raises(ValueError, match='n >= 1'):
+        Basis(0)

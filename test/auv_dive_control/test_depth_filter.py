@@ -70,28 +70,49 @@ def test_first_step_disabled_and_state_round_trip() -> None:
     f.reset()
     assert f.get_state() == {'z_f': 0.0, 'zdot_prev': 0.0, 'z_f_initialised': False}
     off = DepthFilter(2.0, enabled=False)
-    assert off.step(3.0, 0.2, DT) == 3.0 and off.zdot_prev == 0.2 and not off.initialised
+    assert off.step(3.0, 0.2, DT) == 3.0 and not off.initialised
+    # disabled after running: z' is still recorded, so re-enabling continues exactly
+    f = DepthFilter(2.0)
+    f.step(7.0, 0.4, DT)
+    f.enabled = False
+    assert f.step(7.2, 0.9, DT) == 7.2 and f.zdot_prev == 0.9 and f.z_f == 7.0
+    f.enabled = True
+    zp = 7.0 + 0.5 * DT * (0.9 + 0.5)
+    np.testing.assert_allclose(f.step(7.3, 0.5, DT), zp + a * (7.3 - zp), rtol=1e-15)
 
 
-def _drive(controller, name: str, rng: np.random.Generator) -> tuple[list, list]:
-    """Step ``controller`` on a noisy ramp; return its ``name`` internal and DepthFilter's."""
-    f = DepthFilter(0.5)
-    got, want = [], []
-    for k in range(300):
-        t = k * DT
-        z = 10.0 + 0.3 * t + 0.01 * rng.standard_normal()
-        z_dot = 0.3 + 0.005 * rng.standard_normal()
-        ref = Reference(10.0 + 0.25 * t, 0.25, 0.0)
-        controller.step(VehicleState(t, np.array([0.0, 0.0, z, 0.0, -0.2, 0.0]),
-                                     np.array([1.54, 0, 0, 0, 0.01, 0.0]), z_dot), ref, DT)
-        got.append(controller.internals()[controller.internal_names.index(name)])
-        want.append(f.step(z, z_dot, DT) - ref.z_d)
-    return got, want
+def test_the_laws_filter_their_depth_by_hand() -> None:
+    """robust ('e_z_f') and pid ('e_z') use z_f: z_f0 = z0, then the trapezoidal
+    prediction zp = z_f + dt (zdot_prev + zdot) / 2 and z_f = zp + a (z - zp),
+    a = omega dt / (1 + omega dt), at the configured crossover."""
+    omega = 0.8
+    a = omega * DT / (1.0 + omega * DT)
+    rng = np.random.default_rng(4)
+    for law, name in (('robust', 'e_z_f'), ('pid', 'e_z')):
+        c = make_controller({'law': law, 'z_filter.enabled': True, 'z_filter.omega': omega})
+        z_f = zdot_prev = 0.0
+        for k in range(50):
+            t = k * DT
+            z = 10.0 + 0.3 * t + 0.01 * rng.standard_normal()
+            z_dot = 0.3 + 0.005 * rng.standard_normal()
+            ref = Reference(10.0 + 0.25 * t, 0.25, 0.0)
+            c.step(VehicleState(t, np.array([0.0, 0.0, z, 0.0, -0.2, 0.0]),
+                                np.array([1.54, 0, 0, 0, 0.01, 0.0]), z_dot), ref, DT)
+            if k == 0:
+                z_f = z
+            else:
+                zp = z_f + 0.5 * DT * (zdot_prev + z_dot)
+                z_f = zp + a * (z - zp)
+            zdot_prev = z_dot
+            got = c.internals()[c.internal_names.index(name)]
+            np.testing.assert_allclose(got, z_f - ref.z_d, rtol=0, atol=1e-12)
+        assert abs(z_f - z) > 1e-4                  # the filter acted
 
 
-def test_robust_and_pid_use_the_filtered_depth() -> None:
-    """The laws' depth error is exactly z_f - z_d (robust: 'e_z_f', pid: 'e_z')."""
-    for cfg, name in (('controller_robust.yaml', 'e_z_f'), ('controller_pid.yaml', 'e_z')):
-        c = make_controller(validate(load_params_file(CONFIG / cfg)))
-        got, want = _drive(c, name, np.random.default_rng(4))
-        np.testing.assert_array_equal(got, want)
+def test_disabled_filter_passes_the_depth_and_shipped_files_enable_it() -> None:
+    for cfg in ('controller_robust.yaml', 'controller_pid.yaml'):
+        assert validate(load_params_file(CONFIG / cfg))['z_filter.enabled'] is True
+    c = make_controller({'law': 'pid', 'z_filter.enabled': False})
+    c.step(VehicleState(0.0, np.array([0.0, 0.0, 10.3, 0.0, 0.0, 0.0]),
+                        np.array([1.54, 0, 0, 0, 0, 0.0]), 0.2), Reference(10.0, 0.0, 0.0), DT)
+    assert c.internals()[c.internal_names.index('e_z')] == 10.3 - 10.0

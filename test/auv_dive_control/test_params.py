@@ -6,7 +6,6 @@ from pathlib import Path
 import pytest
 
 from auv_dive_control.errors import ParameterError
-from auv_dive_control.laws import make_controller, update_params
 from auv_dive_control.params import (LAWS, defaults, load_params_file, schema, to_ros_yaml,
                                      validate)
 
@@ -100,18 +99,3 @@ def test_schema_specs_are_complete() -> None:
         assert specs[0].name == 'law' and specs[0].read_only
         for s in specs:
             assert s.description and isinstance(s.default, s.type)
-
-
-def test_live_update_keeps_estimates_and_rejects_bad_values() -> None:
-    c = make_controller({'law': 'robust'})
-    state = c.get_state()
-    state['L_hat'][:] = [0.1, 0.2, 0.3, 0.0, 0.5]
-    c.set_state(state)
-    new = update_params(c, {'k1': 0.5, 'w.gamma': 0.05})
-    assert c.params is new and new['k1'] == 0.5
-    assert list(c.get_state()['L_hat']) == [0.1, 0.2, 0.3, 0.0, 0.5]
-    with pytest.raises(ParameterError, match='k2 must be > 0'):
-        update_params(c, {'k2': -1.0})
-    assert c.params['k2'] == 1.5 and c.params['k1'] == 0.5
-    with pytest.raises(ParameterError, match='read-only'):
-        update_params(c, {'law': 'pid'})

@@ -81,3 +81,51 @@ def test_depth_filter_rejects_twice_the_default_sensor_noise() -> None:
         rms[on] = compute_metrics(run_scenario(make_controller(validate(p)), cfg))['rms_e_z']
     assert rms[True] < 0.12, rms             # measured about 0.08 m (600 s: 0.076 m)
     assert rms[False] > 0.3, rms             # measured about 0.4 m (600 s: 0.47 m)
+
+
+def _ints(c) -> dict[str, float]:
+    return dict(zip(c.internal_names, c.internals().tolist()))
+
+
+def test_depth_integrator_clamp_by_hand() -> None:
+    """I_z' = e_z, clamped at int_z_max / ki_z (contribution <= int_z_max), unsaturated."""
+    c = make_controller({'law': 'pid'})
+    ref = Reference(10.0, 0.0, 0.0)
+    i_z, lim = 0.0, 0.3 / 0.05
+    for k in range(3500):
+        theta_d = 1.0 * 0.1 + 0.05 * i_z                 # kp_z e_z + ki_z I_z (no rates)
+        c.step(_s(10.1, theta_d, 0.0, 0.0), ref, 0.02)
+        v = _ints(c)
+        np.testing.assert_allclose(v['theta_d'], theta_d, rtol=1e-12, err_msg=str(k))
+        i_z = min(i_z + 0.02 * 0.1, lim)
+        np.testing.assert_allclose(v['I_z'], i_z, rtol=1e-12)
+        assert v['saturated'] == v['theta_saturated'] == 0.0
+    assert v['I_z'] == lim
+
+
+def test_pitch_integrator_clamp_by_hand() -> None:
+    """I_theta' = e_theta, clamped at int_theta_max / ki_theta; tau = -(kp e + ki I + kd q)."""
+    c = make_controller({'law': 'pid'})
+    ref = Reference(10.0, 0.0, 0.0)
+    i_th, lim = 0.0, 3.0 / 5.0
+    for _ in range(6500):
+        tau = c.step(_s(10.0, 0.005, 0.01, 0.0), ref, 0.02)
+        np.testing.assert_allclose(tau, -(40.0 * 0.005 + 5.0 * i_th + 25.0 * 0.01), rtol=1e-12)
+        i_th = min(i_th + 0.02 * 0.005, lim)
+    assert _ints(c)['I_theta'] == lim
+
+
+def test_conditional_integration_holds_only_outward() -> None:
+    """theta_d saturated: I_z holds if e_z pushes further out, integrates if it pulls back."""
+    ref = Reference(10.0, 0.0, 0.0)
+    c = make_controller({'law': 'pid'})
+    snap = c.get_state()
+    c.set_state(snap._replace(state=snap.state._replace(I_z=5.0)))
+    c.step(_s(10.5, 0.0, 0.0, 0.0), ref, 0.02)          # theta_raw = 0.5 + 0.25 > 0.6
+    v = _ints(c)
+    assert v['theta_saturated'] == 1.0 and v['I_z'] == 5.0
+    c.set_state(snap._replace(state=snap.state._replace(I_z=6.0)))
+    c.step(_s(9.95, 0.0, 0.0, 0.5), ref, 0.02)          # -0.05 + 0.3 + 0.5 = 0.75 > 0.6
+    v = _ints(c)
+    assert v['theta_saturated'] == 1.0
+    np.testing.assert_allclose(v['I_z'], 6.0 - 0.02 * 0.05, rtol=1e-14)

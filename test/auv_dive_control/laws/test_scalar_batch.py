@@ -1,12 +1,16 @@
-"""Batch laws: one batch step equals n scalar steps (same params, different plants)."""
+"""
+Scalar == batch, per vehicle: both faces run the law's one step function over different
+backends (floats against (n,) arrays), so they must agree to rounding (math against
+numpy elementary functions) on every branch. This guards the backends and the facades;
+the laws' arithmetic has its own hand-derived oracles (test_adaptive, test_kinematics,
+test_nominal, test_pid), which tools/mutation_check.py runs without this file.
+"""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from auv_dive_control.basis import phi_reference
-from auv_dive_control.batch_laws import BatchBasis, make_batch_controller
-from auv_dive_control.laws import make_controller
+from auv_dive_control.laws import make_batch_controller, make_controller
 from auv_dive_control.params import defaults, validate
 from auv_dive_control.reference import Reference, SinusoidReference
 from auv_dive_control.state import VehicleState
@@ -31,6 +35,10 @@ CONFIGS = [
                 'bias.init': 0.01}),
     ('robust', {'z_filter.enabled': False, 'bias.gamma': 0.0}),
     ('paper', {'bias.gamma': 0.2, 'z_filter.enabled': True, 'z_filter.omega': 2.0}),
+    ('robust', {'projection': False, 'w.init': -0.02, 'saturation_adaptation': 'compensate',
+                'derivatives': 'nominal', 'q_max': 0.1}),
+    ('paper', {'gain_term': 'rho', 'projection': True, 'w.max_norm': 0.01, 'w.init': 0.003,
+               'adapt.L0': [0.1, 0.2, 0.3, 0.4, 0.5], 'adapt.L_max': 0.35}),
     ('backstepping', {}),
     ('backstepping', {'derivatives': 'nominal', 'q_max': 0.05}),
     ('backstepping', {'compensated': False}),
@@ -94,9 +102,20 @@ def _compare(law: str, changes: dict, seed: int, refs_per_plant: bool = False,
                                        err_msg=f'{law} {changes} step {k} plant {i}')
             np.testing.assert_allclose(ints_b[:, i], c.internals(), rtol=1e-10, atol=1e-13,
                                        err_msg=f'{law} {changes} step {k} plant {i}')
-    if hasattr(batch, 'W_hat'):
-        for i, c in enumerate(scalars):
-            np.testing.assert_allclose(batch.W_hat[:, i], c.W_hat, rtol=1e-10, atol=1e-14)
+    for i, c in enumerate(scalars):
+        _same_state(c.state, batch.state, i)
+
+
+def _same_state(one: object, many: object, i: int) -> None:
+    """The scalar state equals column i of the batch state (nested tuples of values)."""
+    if isinstance(one, tuple):
+        for x, y in zip(one, many):                          # type: ignore[call-overload]
+            _same_state(x, y, i)
+    elif isinstance(one, bool):
+        assert one == many
+    else:
+        col = np.asarray(many)[..., i] if np.ndim(many) else many
+        np.testing.assert_allclose(col, one, rtol=1e-10, atol=1e-13)
 
 
 @pytest.mark.parametrize('case', range(len(CONFIGS)))
@@ -127,53 +146,6 @@ def test_per_plant_references_and_freeze() -> None:
     _compare('robust', {}, seed=5, refs_per_plant=True, freeze_at=150)
     _compare('pid', {}, seed=6, refs_per_plant=True, freeze_at=150)
     _compare('backstepping', {'derivatives': 'nominal'}, seed=7, refs_per_plant=True)
-
-
-def test_reset_restarts_from_initial_estimates() -> None:
-    params = validate({**defaults('robust'), 'w.init': 0.02})
-    batch = make_batch_controller(params, N)
-    eta, nu, z_dot, tau_ach = _states(1, N, 50)
-    ref = SinusoidReference()
-    first = [batch.step(eta[k], nu[k], z_dot[k], ref(k * DT), DT, tau_ach[k]).copy()
-             for k in range(50)]
-    batch.reset()
-    np.testing.assert_array_equal(batch.W_hat, 0.02)
-    again = [batch.step(eta[k], nu[k], z_dot[k], ref(k * DT), DT, tau_ach[k]).copy()
-             for k in range(50)]
-    np.testing.assert_array_equal(np.array(first), np.array(again))
-
-
-def test_batch_basis_equals_kron_basis() -> None:
-    rng = np.random.default_rng(2)
-    roll, pitch = rng.normal(0, 0.3, N), rng.normal(0, 0.3, N)
-    nu, nu_dot = rng.normal(0, 1, (6, N)), rng.normal(0, 1, (6, N))
-    phi = BatchBasis(N).evaluate(roll, pitch, nu, nu_dot)
-    for i in range(N):
-        np.testing.assert_allclose(phi[:, i], phi_reference(roll[i], pitch[i], nu[:, i],
-                                                            nu_dot[:, i]), rtol=1e-15)
-
-
-def test_bad_input_named_and_state_untouched() -> None:
-    params = validate(defaults('robust'))
-    batch = make_batch_controller(params, N)
-    eta, nu, z_dot, tau_ach = _states(4, N, 3)
-    ref = SinusoidReference()(0.0)
-    batch.step(eta[0], nu[0], z_dot[0], ref, DT)
-    before = batch.W_hat, batch.L_hat, batch.internals()
-    bad = nu[1].copy()
-    bad[4, 3] = np.nan
-    with pytest.raises(ValueError, match=r'nu is not finite \(first at index \(4, 3\)\)'):
-        batch.step(eta[1], bad, z_dot[1], ref, DT)
-    with pytest.raises(ValueError, match='dt must be > 0'):
-        batch.step(eta[1], nu[1], z_dot[1], ref, 0.0)
-    with pytest.raises(ValueError, match=r'eta and nu must be \(6, 6\)'):
-        batch.step(eta[1][:, :3], nu[1], z_dot[1], ref, DT)
-    for a, b in zip(before, (batch.W_hat, batch.L_hat, batch.internals())):
-        np.testing.assert_array_equal(a, b)
-    with pytest.raises(ValueError, match='no batch law'):
-        make_batch_controller(type(params)('nope', params.values), 2)
-    with pytest.raises(ValueError, match='n >= 1'):
-        make_batch_controller(params, 0)
 
 
 @pytest.mark.parametrize('law', ['robust', 'paper', 'backstepping', 'pid'])
