@@ -1,9 +1,10 @@
 """
 The two faces of every law: one vehicle and a batch.
 
-:class:`ScalarController` and :class:`BatchController` both run the law's one ``step`` function (its
-:class:`~auv_dive_control.laws.spec.LawSpec`) over their backend and hold its state value;
-neither has any arithmetic of its own beyond checking and converting the inputs.
+:class:`ScalarController` and :class:`BatchController` both run the law's one ``step``
+function (its :class:`~auv_dive_control.laws.spec.LawSpec`) over their backend and hold
+its state value; neither has any arithmetic of its own beyond checking and converting the
+inputs.
 
 Scalar: ``step(VehicleState, Reference, dt) -> float`` (pitch torque, N m, FRD, + nose up).
 Batch: ``step(eta (6, n), nu (6, n), z_dot (n,), ref, dt, tau_achieved (n,)) -> (n,)``
@@ -21,7 +22,7 @@ from auv_dive_control.laws.registry import law_spec, schema, validate
 from auv_dive_control.laws.spec import ControllerParams, LawInputs, LawSpec
 from auv_dive_control.reference import Reference
 from auv_dive_control.state import VehicleState
-from auv_dive_core.backend import SCALAR, ArrayBackend, batch
+from auv_dive_core.backend import SCALAR, ArrayBackend, ArrayNamespace, batch
 
 __all__ = ['Controller', 'ControllerSnapshot', 'ScalarController', 'BatchController',
            'make_controller', 'make_batch_controller', 'update_params']
@@ -36,6 +37,7 @@ class ControllerSnapshot(NamedTuple, Generic[X]):
     state: X                     # the law's state value (immutable)
     frozen: bool
     internals: tuple[Any, ...]   # internals of the last step (per-vehicle values)
+    n: int | None = None         # vehicles of a batch controller (None: one vehicle)
 
 
 class Controller(Protocol):
@@ -66,7 +68,7 @@ class _Facade:
     """Lifecycle shared by both faces: params, settings, state, freeze, snapshots."""
 
     def __init__(self, spec: LawSpec[Any, Any], params: ControllerParams,
-                 xp: Any) -> None:
+                 xp: ArrayNamespace[Any]) -> None:
         self.spec = spec
         self.internal_names = spec.internal_names
         self._index = {name: i for i, name in enumerate(spec.internal_names)}
@@ -108,7 +110,8 @@ class _Facade:
 
     def get_state(self) -> ControllerSnapshot[Any]:
         """Return everything the controller holds (a value: later steps do not change it)."""
-        return ControllerSnapshot(self.params.law, self._state, self._frozen, self._last)
+        return ControllerSnapshot(self.params.law, self._state, self._frozen, self._last,
+                                  self._xp.n)
 
     def set_state(self, state: ControllerSnapshot[Any]) -> None:
         """Restore a snapshot from :meth:`get_state` (exact: the same outputs follow)."""
@@ -116,11 +119,19 @@ class _Facade:
             got = state.law if isinstance(state, ControllerSnapshot) else type(state).__name__
             msg = f'set_state needs a snapshot of law {self.params.law!r}, got {got!r}'
             raise ValueError(msg)
+        if state.n != self._xp.n:
+            msg = (f'set_state: snapshot of {_size(state.n)}, this controller runs '
+                   f'{_size(self._xp.n)}')
+            raise ValueError(msg)
         if type(state.state) is not type(self._state):
             msg = (f'set_state: state of type {type(state.state).__name__}, law '
                    f'{self.params.law!r} holds {type(self._state).__name__}')
             raise ValueError(msg)
         self._state, self._frozen, self._last = state.state, bool(state.frozen), state.internals
+
+
+def _size(n: int | None) -> str:
+    return 'one vehicle' if n is None else f'a batch of {n}'
 
 
 class ScalarController(_Facade):
@@ -172,7 +183,7 @@ class BatchController(_Facade):
 
     def __init__(self, spec: LawSpec[Any, Any], params: ControllerParams, n: int) -> None:
         xp: ArrayBackend = batch(n)
-        self.n = xp.n
+        self.n: int = xp.n
         super().__init__(spec, params, xp)
 
     def step(self, eta: np.ndarray, nu: np.ndarray, z_dot: np.ndarray, ref: Reference,

@@ -2,7 +2,8 @@
 What a law is made of: its parameters, its inputs and its declaration.
 
 :class:`ParamSpec` (one parameter), :class:`LawInputs` (what a law sees at one step) and
-:class:`LawSpec` (the declaration the registry finds). A law is an explicit-state update in the shape python-control gives its systems::
+:class:`LawSpec` (the declaration the registry finds). A law is an explicit-state update
+in the shape python-control gives its systems::
 
     step(settings, state, inputs, dt, xp) -> (new_state, tau, internals)
 

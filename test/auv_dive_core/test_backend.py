@@ -63,3 +63,46 @@ def test_full_and_scalar_shapes():
     assert isinstance(SCALAR.scalar(np.float64(1.5)), float)
     with pytest.raises(ValueError, match='n >= 1'):
         batch(0)
+
+
+def test_vector_helpers_agree_per_vehicle() -> None:
+    rng = np.random.default_rng(4)
+    n = 3
+    a, b = rng.normal(size=(6, n)), rng.normal(size=(4, n))
+    xb = batch(n)
+    kron, cat = xb.kron(a, b), xb.concat([a, b])
+    stacked = xb.stack([a[0], 2.0, a[1] > 0.0])          # arrays, floats and masks
+    assert kron.shape == (24, n) and cat.shape == (10, n) and stacked.shape == (3, n)
+    for i in range(n):
+        np.testing.assert_array_equal(kron[:, i], np.kron(a[:, i], b[:, i]))
+        np.testing.assert_array_equal(SCALAR.kron(a[:, i], b[:, i]), kron[:, i])
+        np.testing.assert_array_equal(SCALAR.concat([a[:, i], b[:, i]]), cat[:, i])
+        np.testing.assert_array_equal(
+            SCALAR.stack([float(a[0, i]), 2.0, bool(a[1, i] > 0.0)]), stacked[:, i])
+        assert SCALAR.entries(a[:, i], (4, 1)) == [a[4, i], a[1, i]]
+        assert all(isinstance(x, float) for x in SCALAR.entries(a[:, i], (4, 1)))
+    np.testing.assert_array_equal(np.array(xb.entries(a, (4, 1))), a[[4, 1]])
+    assert SCALAR.full_vector(2.0, 3).tolist() == [2.0] * 3
+    assert xb.full_vector(2.0, 2).shape == (2, n)
+
+
+def test_logical_ops_abs_and_vector_coercion() -> None:
+    xb = batch(2)
+    m1, m2 = np.array([True, False]), np.array([True, True])
+    np.testing.assert_array_equal(xb.logical_and(m1, m2), [True, False])
+    np.testing.assert_array_equal(xb.logical_or(m1, ~m2), [True, False])
+    np.testing.assert_array_equal(xb.logical_not(m1), [False, True])
+    assert SCALAR.logical_and(True, False) is False and SCALAR.logical_or(False, True) is True
+    assert SCALAR.logical_not(0.0) is True and SCALAR.abs(-2.5) == 2.5
+    np.testing.assert_array_equal(xb.abs(np.array([-1.0, 2.0])), [1.0, 2.0])
+    assert xb.any(m1) and not xb.all(m1) and xb.any(True) and not xb.any(False)
+    src = np.ones(6)
+    v = SCALAR.vector(src, 6)
+    v[0] = 5.0
+    assert src[0] == 1.0                                   # a copy
+    with pytest.raises(ValueError, match=r'shape \(6,\)'):
+        SCALAR.vector(np.ones(5), 6)
+    with pytest.raises(ValueError, match=r'shape \(6, 2\)'):
+        xb.vector(np.ones((6, 3)), 6)
+    np.testing.assert_array_equal(xb.scalar(np.array([1.0, 2.0])), [1.0, 2.0])
+    np.testing.assert_array_equal(xb.scalar(3), [3.0, 3.0])

@@ -112,6 +112,13 @@ def test_set_state_rejects_a_foreign_snapshot() -> None:
         c.set_state(snap)
     with pytest.raises(ValueError, match='state of type PidState'):
         c.set_state(snap._replace(law='robust', state=p.state))
+    many = make_batch_controller({'law': 'robust'}, 3)
+    with pytest.raises(ValueError, match='snapshot of a batch of 3, this controller runs '
+                                         'one vehicle'):
+        c.set_state(many.get_state())
+    with pytest.raises(ValueError, match='snapshot of one vehicle, this controller runs a '
+                                         'batch of 3'):
+        many.set_state(c.get_state())
 
 
 def test_inputs_are_copied_not_kept() -> None:
