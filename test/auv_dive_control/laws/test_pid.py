@@ -66,7 +66,7 @@ def test_depth_filter_rejects_twice_the_default_sensor_noise() -> None:
     from auv_dive_control.params import load_params_file, validate
     from auv_dive_sim.scenario import load_scenario, run_scenario
     from auv_dive_sim.plant import SimConfig
-    config = Path(__file__).resolve().parents[2] / 'config'
+    config = Path(__file__).resolve().parents[3] / 'config'
     cfg = load_scenario(config / 'scenario_paper.yaml').replace(duration=200.0,
                                                                 physics_dt=0.02)
     d = SimConfig()
