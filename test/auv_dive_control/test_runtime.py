@@ -246,6 +246,16 @@ def test_stamp_jump_ahead_single_glitch_rejected_persistent_one_adopted() -> Non
 
 
 # -- plausibility and jumps ------------------------------------------------------------
+def _leaves(state: Any, prefix: str = '') -> dict[str, np.ndarray]:
+    """Every field of a law's (nested NamedTuple) state, flattened to dotted names."""
+    if hasattr(state, '_asdict'):
+        out: dict[str, np.ndarray] = {}
+        for key, value in state._asdict().items():
+            out.update(_leaves(value, f'{prefix}{key}.'))
+        return out
+    return {prefix.rstrip('.'): np.asarray(state)}
+
+
 @pytest.mark.parametrize('field,value', [('z', 1e300), ('z', -50.0), ('u', 1e300),
                                          ('q', 1e300), ('theta', 1.5), ('phi', -1.4)])
 def test_implausible_state_never_enters_the_law(field: str, value: float) -> None:
@@ -253,13 +263,13 @@ def test_implausible_state_never_enters_the_law(field: str, value: float) -> Non
     rt = ControllerRuntime(law, RuntimeConfig(lockstep=True))
     for k in range(50):
         rt.control(st(k * 0.02))
-    before = law.get_state()
+    before = _leaves(law.get_state().state)
     out = rt.control(st(1.0, **{field: value}))
     assert out.safe and out.tau == 0.0 and out.internals[5] == 1.0
-    after = law.get_state()
+    after = _leaves(law.get_state().state)
+    assert after.keys() == before.keys()
     for key, v in before.items():            # estimates and filters untouched
-        if key != 'frozen':
-            np.testing.assert_array_equal(np.asarray(after[key]), np.asarray(v), key)
+        np.testing.assert_array_equal(after[key], v, key)
     rep = rt.health(1.0)
     assert rep.message == 'safe state: implausible state'
     assert not rt.control(st(1.02)).safe
@@ -279,10 +289,12 @@ def test_twist_1e300_does_not_reset_the_estimates_on_every_message() -> None:
             bad = s._replace(t=s.t + 0.01, nu=np.array([1e300, 0, 0, 0, 1e300, 0.0]))
             assert b.control(bad).safe
     # the glitches never reached the law: its estimates are those of the clean stream
-    sa, sb = clean.get_state(), glitchy.get_state()
-    assert np.linalg.norm(sa['W_hat']) > 0 and sa['rho'] != 8.33
-    for key in sa:
-        np.testing.assert_array_equal(np.asarray(sb[key]), np.asarray(sa[key]), key)
+    sa, sb = clean.get_state().state, glitchy.get_state().state
+    assert np.linalg.norm(sa.W_hat) > 0 and sa.rho_hat != 8.33
+    la, lb = _leaves(sa), _leaves(sb)
+    assert la.keys() == lb.keys()
+    for key, value in la.items():
+        np.testing.assert_array_equal(lb[key], value, key)
     assert b.counts['implausible'] == 50 and 'law_fault' not in b.counts
 
 
