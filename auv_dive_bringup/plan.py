@@ -38,7 +38,6 @@ from types import MappingProxyType
 from typing import Any, Mapping
 
 from auv_dive_control import laws as control_laws
-from auv_dive_control import params as control_params
 from auv_dive_control.errors import ParameterError
 from auv_dive_core.errors import ConfigError
 from auv_dive_core.paths import resolve_config
@@ -63,16 +62,8 @@ class PlanError(ValueError):
 
 
 def law_names() -> tuple[str, ...]:
-    """
-    Return the registered laws.
-
-    ``auv_dive_control.laws.law_names()`` (the registry); until the laws developer's
-    registry lands, ``auv_dive_control.params.LAWS``.
-    """
-    registry = getattr(control_laws, 'law_names', None)
-    if callable(registry):
-        return tuple(registry())
-    return tuple(control_params.LAWS)
+    """Return the registered laws (``auv_dive_control.laws.law_names()``, the registry)."""
+    return tuple(control_laws.law_names())
 
 
 # --- arguments (dive CLI and launch file) -------------------------------------------------

@@ -53,7 +53,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 from auv_dive_control.errors import ParameterError
 from auv_dive_control.health import DiagnosticsGate
 from auv_dive_control.laws import make_controller, update_params
-from auv_dive_control.params import LAWS, NODE_NAME, schema, validate
+from auv_dive_control.laws import law_names
+from auv_dive_control.params import NODE_NAME, schema, validate
 from auv_dive_control.runtime import Command, ControllerRuntime
 from auv_dive_control.runtime_config import RUNTIME_PARAMS, RuntimeConfig
 from auv_dive_control.state import VehicleState
@@ -134,7 +135,7 @@ class _ControllerShell:
         self._writers = SequenceTracker()
         law_spec = schema('robust')[0]
         law_param = NodeParam(law_spec.name, law_spec.default, str, law_spec.description,
-                              choices=LAWS, read_only=True)
+                              choices=law_names(), read_only=True)
         self.node_params = ParameterSet(node, (law_param,) + NODE_PARAMS,
                                         check_all=self._check_node, on_change=self._apply_node)
         self.law = self.node_params['law']
