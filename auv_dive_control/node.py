@@ -52,8 +52,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from auv_dive_control.errors import ParameterError
 from auv_dive_control.health import DiagnosticsGate
-from auv_dive_control.laws import make_controller, update_params
-from auv_dive_control.laws import law_names
+from auv_dive_control.laws import law_names, make_controller, update_params
 from auv_dive_control.params import NODE_NAME, schema, validate
 from auv_dive_control.runtime import Command, ControllerRuntime
 from auv_dive_control.runtime_config import RUNTIME_PARAMS, RuntimeConfig
