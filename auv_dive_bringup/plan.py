@@ -62,7 +62,7 @@ class PlanError(ValueError):
 
 
 def law_names() -> tuple[str, ...]:
-    """Return the registered laws (``auv_dive_control.laws.law_names()``, the registry)."""
+    """Return the names of the registered laws (the registry of ``auv_dive_control.laws``)."""
     return tuple(control_laws.law_names())
 
 

@@ -73,12 +73,14 @@ class RunLog:
 
     def save_npz(self, path: str | Path) -> None:
         """Write the log to a ``.npz`` file (metadata as repr strings)."""
-        np.savez_compressed(path, internals=self.internals,
-                            internal_names=np.array(self.internal_names, dtype=str),
-                            meta_keys=np.array(list(self.meta), dtype=str),
-                            meta_values=np.array([repr(v) for v in self.meta.values()],
-                                                 dtype=str),
-                            **{f'col_{k}': v for k, v in self.columns.items()})
+        arrays: dict[str, np.ndarray] = {
+            'internals': self.internals,
+            'internal_names': np.array(self.internal_names, dtype=str),
+            'meta_keys': np.array(list(self.meta), dtype=str),
+            'meta_values': np.array([repr(v) for v in self.meta.values()], dtype=str)}
+        arrays.update({f'col_{k}': v for k, v in self.columns.items()})
+        # numpy's stub types the keyword arrays of savez_compressed as bool
+        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
 
     @classmethod
     def load_npz(cls, path: str | Path) -> RunLog:
@@ -92,7 +94,8 @@ class RunLog:
 class RunLogBuilder:
     """Accumulate rows, then :meth:`finish` into a :class:`RunLog`."""
 
-    def __init__(self, internal_names: tuple[str, ...], meta: dict | None = None) -> None:
+    def __init__(self, internal_names: tuple[str, ...],
+                 meta: dict[str, Any] | None = None) -> None:
         self.internal_names = tuple(internal_names)
         self.meta = dict(meta or {})
         self._rows: list[tuple[float, ...]] = []

@@ -74,7 +74,7 @@ class ArrayNamespace(Protocol[V]):
         """Element-wise absolute value."""
 
     def where(self, cond: V | bool, a: V, b: V, /) -> V:
-        """``a`` where ``cond`` else ``b``."""
+        """Return ``a`` where ``cond`` else ``b``."""
 
     def clip(self, x: V, lo: float, hi: float, /) -> V:
         """Clip to ``[lo, hi]``; NaN passes through."""
@@ -104,10 +104,10 @@ class ArrayNamespace(Protocol[V]):
         """``w^T v`` over the leading axis of two per-vehicle vectors."""
 
     def full(self, value: float, /) -> V:
-        """A per-vehicle scalar filled with ``value``."""
+        """Return a per-vehicle scalar filled with ``value``."""
 
     def full_vector(self, value: float, k: int, /) -> np.ndarray:
-        """A per-vehicle (k,) / (k, n) vector filled with ``value``."""
+        """Return a per-vehicle (k,) / (k, n) vector filled with ``value``."""
 
     def outer(self, a: np.ndarray, b: np.ndarray, /) -> np.ndarray:
         """Per-vehicle ``a b^T``."""
@@ -119,7 +119,7 @@ class ArrayNamespace(Protocol[V]):
         """Per-vehicle Kronecker product of two vectors (``np.kron`` order)."""
 
     def stack(self, values: Sequence[V], /) -> np.ndarray:
-        """A per-vehicle vector of per-vehicle scalars."""
+        """Return a per-vehicle vector of per-vehicle scalars."""
 
     def concat(self, vectors: Sequence[np.ndarray], /) -> np.ndarray:
         """Per-vehicle vectors joined along the leading axis."""
@@ -149,7 +149,7 @@ class ScalarBackend:
 
     @staticmethod
     def where(cond: Any, a: Any, b: Any) -> Any:
-        """``a`` where ``cond`` else ``b`` (both are evaluated)."""
+        """Return ``a`` where ``cond`` else ``b`` (both are evaluated)."""
         return a if cond else b
 
     @staticmethod
@@ -169,12 +169,12 @@ class ScalarBackend:
 
     @staticmethod
     def logical_and(a: Any, b: Any) -> bool:
-        """``a and b`` of two conditions."""
+        """Return ``a and b`` of two conditions."""
         return bool(a) and bool(b)
 
     @staticmethod
     def logical_or(a: Any, b: Any) -> bool:
-        """``a or b`` of two conditions."""
+        """Return ``a or b`` of two conditions."""
         return bool(a) or bool(b)
 
     @staticmethod
@@ -199,17 +199,17 @@ class ScalarBackend:
 
     @staticmethod
     def full(value: float, k: int | None = None) -> Any:
-        """A per-vehicle scalar (``k`` None: a float) or a (k,) vector filled with ``value``."""
+        """Return a per-vehicle scalar (``k`` None: a float) or (k,) vector of ``value``."""
         return float(value) if k is None else np.full(k, float(value))
 
     @staticmethod
     def full_vector(value: float, k: int) -> np.ndarray:
-        """A (k,) vector filled with ``value``."""
+        """Return a (k,) vector filled with ``value``."""
         return np.full(k, float(value))
 
     @staticmethod
     def outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """``a b^T``: (k,), (m,) -> (k, m)."""
+        """Return ``a b^T``: (k,), (m,) -> (k, m)."""
         out: np.ndarray = np.multiply.outer(a, b)
         return out
 
@@ -227,7 +227,7 @@ class ScalarBackend:
 
     @staticmethod
     def stack(values: Sequence[float]) -> np.ndarray:
-        """A vector of per-vehicle scalars: k floats -> (k,)."""
+        """Return a vector of per-vehicle scalars: k floats -> (k,)."""
         return np.array(values, dtype=float)
 
     @staticmethod
@@ -248,7 +248,7 @@ class ScalarBackend:
 
     @staticmethod
     def vector(x: Any, k: int) -> np.ndarray:
-        """Coerce an input to a fresh (k,) float vector (a copy)."""
+        """Return the input as a fresh (k,) float array (a copy)."""
         out = np.array(x, dtype=float)
         if out.shape != (k,):
             msg = f'expected a vector of shape ({k},), got {out.shape}'
@@ -302,7 +302,7 @@ class ArrayBackend:
 
     @staticmethod
     def where(cond: Any, a: Any, b: Any) -> Any:
-        """``a`` where ``cond`` else ``b``, element-wise (``np.where``)."""
+        """Return ``a`` where ``cond`` else ``b``, element-wise (``np.where``)."""
         return np.where(cond, a, b)
 
     @staticmethod
@@ -364,12 +364,12 @@ class ArrayBackend:
         return out
 
     def full(self, value: float, k: int | None = None) -> np.ndarray:
-        """A per-vehicle (n,) or (k, n) array filled with ``value``."""
+        """Return a per-vehicle (n,) or (k, n) array filled with ``value``."""
         shape = (self.n,) if k is None else (k, self.n)
         return np.full(shape, float(value))
 
     def full_vector(self, value: float, k: int) -> np.ndarray:
-        """A per-vehicle (k, n) array filled with ``value``."""
+        """Return a per-vehicle (k, n) array filled with ``value``."""
         return np.full((k, self.n), float(value))
 
     @staticmethod
@@ -391,7 +391,7 @@ class ArrayBackend:
         return out
 
     def stack(self, values: Sequence[Any]) -> np.ndarray:
-        """A vector of per-vehicle scalars: k (n,) arrays (or floats) -> (k, n)."""
+        """Return a vector of per-vehicle scalars: k (n,) arrays (or floats) -> (k, n)."""
         return np.stack([np.broadcast_to(np.asarray(v, dtype=float), (self.n,))
                          for v in values])
 

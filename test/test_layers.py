@@ -7,8 +7,8 @@
 * the cores (layers 0-2) import neither rclpy nor a ROS message package;
 * imports at module top: a lazy import (inside a function or class) only of an optional
   heavy dependency (matplotlib, dask, distributed, pyarrow, pandas; the optional MCAP
-  codecs zstandard, lz4; ament_index_python, present only on a ROS install), with a comment why on its line or the line above; never of an
-  auv_dive package;
+  codecs zstandard, lz4; ament_index_python, present only on a ROS install), with a
+  comment why on its line or the line above; never of an auv_dive package;
 * test-only helpers live under test/: no package module imports pytest or a test helper.
 
 One test per module, so a failure names the module (and so its owner).
