@@ -6,7 +6,9 @@ the schemas embedded in a bag, so any bag written here can be decoded from itsel
 """
 from __future__ import annotations
 
+import importlib
 import os
+import re
 import sys
 from functools import lru_cache
 from pathlib import Path
@@ -18,6 +20,8 @@ from rosbags.typesys.store import Typestore
 from .errors import BagError
 
 SEPARATOR = '=' * 80 + '\n'
+# ROS 2 names (REP 144 style): package lower snake case, type CamelCase.
+_TYPE_NAME = re.compile(r'^([a-z][a-z0-9_]*)/(msg)/([A-Z][A-Za-z0-9]*)$')
 
 
 @lru_cache(maxsize=1)
@@ -51,11 +55,34 @@ def _register_from_share(msgtype: str, seen: set[str] | None = None) -> None:
     raise BagError(msg)
 
 
-def ensure_type(msgtype: str) -> None:
-    """Make ``msgtype`` ('pkg/msg/Type') known to the type store or raise BagError."""
-    if msgtype.count('/') != 2:
+def check_type_name(msgtype: str) -> tuple[str, str]:
+    """Return (package, type) of a 'pkg/msg/Type' name or raise BagError (no lookup)."""
+    m = _TYPE_NAME.match(msgtype) if isinstance(msgtype, str) else None
+    if m is None:
         msg = f'message type must look like pkg/msg/Type, got {msgtype!r}'
         raise BagError(msg)
+    return m.group(1), m.group(3)
+
+
+@lru_cache(maxsize=1)
+def _store_packages() -> frozenset[str]:
+    return frozenset(name.split('/')[0] for name in typestore().fielddefs)
+
+
+def known_message_package(pkg: str) -> bool:
+    """Tell whether ``pkg`` is a message package: in the Jazzy store or with share/pkg/msg/.
+
+    This is what decides whether a type name from a bag may be imported as an rclpy
+    message class: a bag is untrusted input, and importing ``pkg.msg`` runs ``pkg``'s code.
+    """
+    if pkg in _store_packages():
+        return True
+    return any((share / pkg / 'msg').is_dir() for share in _share_dirs())
+
+
+def ensure_type(msgtype: str) -> None:
+    """Make ``msgtype`` ('pkg/msg/Type') known to the type store or raise BagError."""
+    check_type_name(msgtype)
     _register_from_share(msgtype)
 
 
@@ -102,12 +129,22 @@ def serialize(message: Any, msgtype: str) -> bytes:
 
 
 def message_class(msgtype: str) -> type:
-    """Import the rclpy message class of 'pkg/msg/Type' (for subscriptions/publishers)."""
-    import importlib
+    """Import the rclpy message class of 'pkg/msg/Type' (for subscriptions/publishers).
 
+    Only known message packages (see :func:`known_message_package`) are imported: a type
+    name read from a bag never imports an arbitrary module.
+    """
+    pkg, name = check_type_name(msgtype)
+    if not known_message_package(pkg):
+        msg = (f'message type {msgtype!r}: {pkg!r} is not a known message package '
+               f'(not in the ROS 2 Jazzy store, no share/{pkg}/msg/); not imported')
+        raise BagError(msg)
     try:
-        pkg, kind, name = msgtype.split('/')
-        return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
-    except (ValueError, ImportError, AttributeError) as exc:
+        cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError) as exc:
         msg = f'cannot import the Python message class of {msgtype!r}: {exc}'
         raise BagError(msg) from exc
+    if not isinstance(cls, type) or not hasattr(cls, '_TYPE_SUPPORT'):
+        msg = f'{pkg}.msg.{name} is not a ROS message class'
+        raise BagError(msg)
+    return cls

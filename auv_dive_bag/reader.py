@@ -29,6 +29,7 @@ from .msgdefs import deserialize, register_schema, typestore
 from .writer import RUN_CONFIG_RECORD
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
+MAX_METADATA_BYTES = 16 * 1024 * 1024   # a metadata.yaml is a few kB; refuse absurd ones
 _RECORD_HEAD = struct.Struct('<BQ')
 
 
@@ -264,13 +265,87 @@ def parse_qos_text(text: str) -> list[dict[str, Any]]:
         return []
     try:
         value = yaml.safe_load(text)
-    except yaml.YAMLError:
+    except (yaml.YAMLError, RecursionError, ValueError):
         return []
-    return [dict(v) for v in value] if isinstance(value, list) else []
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        return []
+    return [dict(v) for v in value]
+
+
+def _metadata_error(meta_path: Path, what: str) -> BagReadError:
+    return BagReadError(f'{str(meta_path)!r} is not rosbag2 metadata: {what}')
+
+
+def read_metadata(meta_path: Path) -> dict[str, Any]:
+    """Read and check a metadata.yaml (untrusted input): the fields the readers use.
+
+    Raises:
+        BagReadError: not YAML, not a rosbag2_bagfile_information mapping, or a field of
+            the wrong type (one line naming the field).
+    """
+    try:
+        text = meta_path.read_text(encoding='utf8')
+    except (OSError, UnicodeDecodeError) as exc:
+        msg = f'cannot read {str(meta_path)!r}: {exc}'
+        raise BagReadError(msg) from exc
+    if len(text) > MAX_METADATA_BYTES:
+        raise _metadata_error(meta_path, f'larger than {MAX_METADATA_BYTES} bytes')
+    try:
+        doc = yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError, ValueError) as exc:
+        what = ' '.join(str(exc).split()) or type(exc).__name__
+        raise _metadata_error(meta_path, what) from exc
+    meta = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
+    if not isinstance(meta, dict):
+        raise _metadata_error(meta_path, 'no rosbag2_bagfile_information mapping')
+    files = meta.get('relative_file_paths')
+    if files is not None and not (isinstance(files, list)
+                                  and all(isinstance(f, str) for f in files)):
+        raise _metadata_error(meta_path, 'relative_file_paths is not a list of strings')
+    topics = meta.get('topics_with_message_count')
+    if topics is not None and not (
+            isinstance(topics, list) and all(
+                isinstance(t, dict) and isinstance(t.get('topic_metadata', {}), dict)
+                for t in topics)):
+        raise _metadata_error(meta_path, 'topics_with_message_count is not a list of '
+                                         'topic mappings')
+    custom = meta.get('custom_data')
+    if custom is not None and not isinstance(custom, dict):
+        raise _metadata_error(meta_path, 'custom_data is not a mapping')
+    return meta
+
+
+def bag_file(bag_dir: Path, name: str) -> Path:
+    """Return ``bag_dir / name`` for a storage file named in metadata.yaml.
+
+    Raises:
+        BagReadError: ``name`` is absolute or leads outside the bag directory (a bag is
+            untrusted input: it may only name files inside itself).
+    """
+    rel = Path(name)
+    if not name or rel.is_absolute() or '..' in rel.parts or name != name.strip():
+        msg = (f'bag {str(bag_dir)!r}: storage file {name!r} in metadata.yaml is not a '
+               f'plain name inside the bag directory; refused')
+        raise BagReadError(msg)
+    path = bag_dir / rel
+    try:
+        inside = path.resolve().is_relative_to(bag_dir.resolve())
+    except (OSError, RuntimeError):
+        inside = False
+    if not inside:
+        msg = (f'bag {str(bag_dir)!r}: storage file {name!r} resolves outside the bag '
+               f'directory (symlink); refused')
+        raise BagReadError(msg)
+    return path
 
 
 def find_mcap(path: Path) -> tuple[Path, Path, dict[str, Any] | None]:
-    """Return (bag dir, MCAP file, metadata.yaml mapping or None) for a bag dir or file."""
+    """Return (bag dir, MCAP file, metadata.yaml mapping or None) for a bag dir or file.
+
+    Raises:
+        BagReadError: no such bag, no MCAP file, a malformed metadata.yaml or one that
+            names a file outside the bag directory.
+    """
     if path.is_file():
         return path.parent, path, None
     if not path.is_dir():
@@ -279,16 +354,11 @@ def find_mcap(path: Path) -> tuple[Path, Path, dict[str, Any] | None]:
     meta = None
     meta_path = path / 'metadata.yaml'
     if meta_path.is_file():
-        try:
-            meta = yaml.safe_load(meta_path.read_text(encoding='utf8'))
-            meta = meta['rosbag2_bagfile_information']
-        except (yaml.YAMLError, TypeError, KeyError) as exc:
-            msg = f'{str(meta_path)!r} is not rosbag2 metadata: {exc}'
-            raise BagReadError(msg) from exc
-        files = meta.get('relative_file_paths') or []
-        if files and (path / files[0]).is_file():
-            return path, path / files[0], meta
-    found = sorted(path.glob('*.mcap'))
+        meta = read_metadata(meta_path)
+        files = [bag_file(path, f) for f in meta.get('relative_file_paths') or []]
+        if files and files[0].is_file():
+            return path, files[0], meta
+    found = sorted(p for p in path.glob('*.mcap') if p.is_file() and not p.is_symlink())
     if not found:
         msg = f'bag directory {str(path)!r} holds no .mcap file'
         raise BagReadError(msg)
@@ -324,11 +394,13 @@ class Bag:
                 parse_qos_text(ch.metadata.get('offered_qos_profiles', '')), definition,
                 ch.metadata.get('topic_type_hash', ''))
         if self.metadata:
-            for entry in self.metadata.get('topics_with_message_count', []):
-                meta = entry.get('topic_metadata', {})
-                info = self.topics.get(meta.get('name'))
+            for entry in self.metadata.get('topics_with_message_count') or []:
+                meta = entry.get('topic_metadata') or {}
+                name = meta.get('name')
+                info = self.topics.get(name) if isinstance(name, str) else None
                 qos = meta.get('offered_qos_profiles')
-                if info is not None and isinstance(qos, list) and qos:
+                if info is not None and isinstance(qos, list) and qos and all(
+                        isinstance(q, dict) for q in qos):
                     info.qos = [dict(q) for q in qos]
 
     @property

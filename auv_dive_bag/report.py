@@ -157,6 +157,7 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
     free_running = sim.get('lockstep') is False
     held: tuple[np.ndarray | None, dict[str, float]] = (None, {})
     skipped = filled = 0
+    no_cmd: list[float] = []
     for _, m in bag.decoded([need[ODOM]]):
         ns = conv.stamp_to_nanoseconds(m.header.stamp)
         if end_ns is not None and ns >= end_ns:
@@ -189,7 +190,13 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
         tau = cmds.get(ns)
         if tau is None:
             j = _nearest(cmd_keys, ns, limit)
-            tau = cmds[int(cmd_keys[j])] if j is not None else nan
+            if j is None:
+                # No command recorded for this state: not a control period the bag
+                # describes (bag cut before the command, recording started late, a
+                # lost sample), so it is left out and counted, never called divergence.
+                no_cmd.append(f.t)
+                continue
+            tau = cmds[int(cmd_keys[j])]
         ds, effort = fins.get(ns, (nan, nan))
         log.append(row, t=f.t, z=z, z_d=z_d, z_d_dot=z_d_dot, z_dot=f.z_dot,
                    theta=f.eta[4], theta_d=get(row, 'theta_d'), q=f.nu[4],
@@ -198,16 +205,40 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
                    stern_plane=ds, saturated=get(row, 'saturated'),
                    b_inv_f_q=truth.get(ns, nan), x=f.eta[0], y=f.eta[1], psi=f.eta[5])
     out = log.finish()
+    _note_missing_commands(out, no_cmd)
     if free_running:
         out.meta.update(states_before_first_step=skipped, internals_held=filled)
     if len(out) > 1:
         out.meta['gaps'] = int(np.count_nonzero(np.diff(out['t']) > 1.5 * period))
     if not len(out):
-        msg = f'bag {str(bag.path)!r}: no readable {ODOM} messages'
+        msg = f'bag {str(bag.path)!r}: no readable {ODOM} message with a recorded command'
         raise ReplayError(msg)
     if label:
         out.meta['label'] = label
     return out
+
+
+def _note_missing_commands(log: Any, no_cmd: list[float]) -> None:
+    """Put the states left out for lack of a command into ``log.meta`` (where they are).
+
+    ``commands_start`` (s): states before the first recorded command (a recording that
+    started late); ``ends_at`` (s): the last complete period when states after it have no
+    command (a truncated or recovered bag); ``states_without_command``: those in between.
+    """
+    if not no_cmd:
+        return
+    t = log['t']
+    first = float(t[0]) if len(t) else math.inf
+    last = float(t[-1]) if len(t) else -math.inf
+    lead = [x for x in no_cmd if x < first]
+    tail = [x for x in no_cmd if x > last]
+    log.meta['states_without_command'] = len(no_cmd) - len(lead) - len(tail)
+    if lead:
+        log.meta['commands_start'] = first
+        log.meta['states_before_first_command'] = len(lead)
+    if tail:
+        log.meta['ends_at'] = last
+        log.meta['states_after_last_command'] = len(tail)
 
 
 def _reference(bag: Bag, cfg: Any) -> Any:
@@ -250,6 +281,26 @@ def effective_transient(log: Any, transient: float | None = None) -> tuple[float
     return value, ''
 
 
+def _completeness_notes(label: str, log: Any) -> list[str]:
+    """Lines saying which part of the run a truncated/partial bag's metrics cover."""
+    out = []
+    if log.meta.get('truncated'):
+        out.append(f'note: {label} is truncated/damaged ({log.meta["truncated"]}); '
+                   f'metrics cover what was readable')
+    if log.meta.get('commands_start') is not None:
+        out.append(f'note: {label}: first recorded command at t = '
+                   f'{log.meta["commands_start"]:.3f} s; '
+                   f'{log.meta["states_before_first_command"]} earlier state(s) left out')
+    if log.meta.get('ends_at') is not None:
+        out.append(f'note: {label} ends at the last complete period, t = '
+                   f'{log.meta["ends_at"]:.3f} s ({log.meta["states_after_last_command"]} '
+                   f'later state(s) without a command left out)')
+    if log.meta.get('states_without_command'):
+        out.append(f'WARNING: {label}: {log.meta["states_without_command"]} state(s) '
+                   'without a recorded command left out')
+    return out
+
+
 def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] | None = None,
            transient: float | None = None) -> tuple[str, list[Path]]:
     """Metrics table (text) of one or more bags and, with ``out_dir``, the paper's plots.
@@ -277,6 +328,7 @@ def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] |
         if log.meta.get('gaps'):
             notes.append(f'WARNING: {label} has {log.meta["gaps"]} gap(s) in its state '
                          'stream (states lost or not recorded)')
+        notes.extend(_completeness_notes(label, log))
     table = '\n'.join([format_table(results)] + notes)
     plots = plot_all(logs, out_dir) if out_dir is not None else []
     return table, plots

@@ -12,16 +12,40 @@ import concurrent.futures as cf
 import logging
 import multiprocessing
 import os
+import threading
+import time
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Sequence
 
 from .errors import CampaignConfigError
 
+#: s between two checks of a pool worker that its parent is still alive
+PARENT_CHECK_PERIOD = 0.2
 
-def _worker_init() -> None:
+
+def _watch_parent(parent: int, period: float = PARENT_CHECK_PERIOD) -> None:
+    """End this worker process as soon as ``parent`` is gone (it was re-parented)."""
+    while True:
+        if os.getppid() != parent:
+            os._exit(1)     # the parent died (even kill -9): leave no orphan running
+        time.sleep(period)
+
+
+def _worker_init(parent: int | None = None) -> None:
+    """Pool worker set-up: one BLAS thread, and end with the parent process.
+
+    A daemon thread polls ``os.getppid()``: when ``campaign run`` dies, even by SIGKILL
+    (no atexit, no pool shutdown), every worker exits within `PARENT_CHECK_PERIOD`,
+    also in the middle of a run (the check does not need the worker's main thread).
+    """
     # One BLAS thread per worker: the runs are small and the pool already uses every core.
     for var in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ.setdefault(var, '1')
+    if parent is not None:
+        if os.getppid() != parent:
+            os._exit(1)
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                         name='parent-watch').start()
 
 
 class InlineBackend:
@@ -72,7 +96,7 @@ class LocalBackend:
 
     def _new_pool(self) -> cf.ProcessPoolExecutor:
         return cf.ProcessPoolExecutor(max_workers=self.n_workers, mp_context=self._ctx,
-                                      initializer=_worker_init)
+                                      initializer=_worker_init, initargs=(os.getpid(),))
 
     def submit(self, fn: Callable[..., Any], arg: Any) -> cf.Future:
         """Submit one job."""
@@ -111,12 +135,14 @@ class DaskBackend:
 
     With ``scheduler`` (e.g. ``tcp://10.0.0.5:8786``) jobs go to that cluster, whose
     workers must have ``auv_dive`` installed. Without it a ``LocalCluster`` of
-    ``workers`` single-threaded workers is started (``processes=False`` uses threads in
-    this process: cheap to start, fine for tests).
+    ``workers`` single-threaded workers is started on 127.0.0.1 (``processes=False``
+    uses threads in this process: cheap to start, fine for tests). Its dashboard (an
+    unauthenticated web UI) is off unless ``dashboard`` gives a port or ``host:port``;
+    a bare port listens on 127.0.0.1 only.
     """
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None,
-                 processes: bool = True) -> None:
+                 processes: bool = True, dashboard: str | None = None) -> None:
         from distributed import Client, LocalCluster
         if workers is not None and workers <= 0:
             msg = f'workers must be > 0, got {workers}'
@@ -125,9 +151,12 @@ class DaskBackend:
         if scheduler:
             self.client = Client(scheduler)
         else:
+            # processes=False talks in-process (inproc://): no socket, no host to bind
+            where = {'host': '127.0.0.1'} if processes else {}
             self._cluster = LocalCluster(
                 n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                processes=processes, dashboard_address=':0', silence_logs=logging.WARNING)
+                processes=processes, dashboard_address=dashboard_address(dashboard),
+                silence_logs=logging.WARNING, **where)
             self.client = Client(self._cluster)
         if workers and scheduler is None:
             self.client.wait_for_workers(workers)
@@ -171,8 +200,24 @@ class DaskBackend:
         self.close()
 
 
+def dashboard_address(dashboard: str | None) -> str | None:
+    """Dask ``dashboard_address`` for a ``--dashboard`` value: None (off), port -> localhost.
+
+    Raises:
+        CampaignConfigError: not a port or host:port.
+    """
+    if dashboard is None or dashboard == '':
+        return None
+    host, sep, port = str(dashboard).rpartition(':')
+    if not port.isdigit() or not 0 <= int(port) <= 65535:
+        msg = f'--dashboard must be a port or host:port, got {dashboard!r}'
+        raise CampaignConfigError(msg)
+    return f'{host if sep and host else "127.0.0.1"}:{int(port)}'
+
+
 def make_backend(name: str = 'local', *, workers: int | None = None,
-                 scheduler: str | None = None, processes: bool = True) -> Any:
+                 scheduler: str | None = None, processes: bool = True,
+                 dashboard: str | None = None) -> Any:
     """Return a backend by name: 'local', 'dask' or 'inline'."""
     if name == 'inline':
         return InlineBackend()
@@ -182,6 +227,10 @@ def make_backend(name: str = 'local', *, workers: int | None = None,
             raise CampaignConfigError(msg)
         return LocalBackend(workers)
     if name == 'dask':
-        return DaskBackend(scheduler, workers, processes)
+        dashboard_address(dashboard)        # a bad value fails before the cluster starts
+        return DaskBackend(scheduler, workers, processes, dashboard)
+    if dashboard is not None:
+        msg = '--dashboard needs --backend dask'
+        raise CampaignConfigError(msg)
     msg = f'backend must be local, dask or inline, got {name!r}'
     raise CampaignConfigError(msg)

@@ -28,11 +28,20 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument('--no-progress', action='store_true', help='no progress bar')
     run.add_argument('--no-report', action='store_true',
                      help='do not write the report when the campaign is complete')
+    run.add_argument('--dashboard', default=None, metavar='[HOST:]PORT',
+                     help='Dask LocalCluster dashboard (default off; a bare port listens '
+                          'on 127.0.0.1 only)')
+    run.add_argument('--allow-module', action='append', default=[], metavar='MODULE',
+                     help='allow the campaign file to name a run_function from MODULE '
+                          '(runs its code; default: registered run functions only)')
     rep = sub.add_parser('report', help='summarise a campaign output directory')
     rep.add_argument('dir', help='campaign output directory')
     rep.add_argument('--no-plot', action='store_true', help='skip the PNG plot')
-    val = sub.add_parser('validate', help='check a campaign file without running it')
+    val = sub.add_parser('validate', help='check a campaign file without running it '
+                                          '(never imports or runs user code)')
     val.add_argument('file', help='campaign YAML file')
+    val.add_argument('--allow-module', action='append', default=[], metavar='MODULE',
+                     help='accept a run_function from MODULE (not imported by validate)')
     return ap
 
 
@@ -41,12 +50,13 @@ def _run(args: argparse.Namespace) -> int:
     from .report import write_report
     from .runner import run_campaign
     from .spec import load_campaign
-    spec = load_campaign(args.file)
+    spec = load_campaign(args.file, allow_modules=tuple(args.allow_module))
     for name, value in (('--workers', args.workers), ('--batch-size', args.batch_size)):
         if value is not None and value <= 0:
             msg = f'{name} must be > 0, got {value}'
             raise CampaignError(msg)
-    backend = make_backend(args.backend, workers=args.workers, scheduler=args.scheduler)
+    backend = make_backend(args.backend, workers=args.workers, scheduler=args.scheduler,
+                           dashboard=args.dashboard)
     try:
         summary = run_campaign(spec, args.out, backend, batch_size=args.batch_size,
                                max_runs=args.max_runs, progress=not args.no_progress)
@@ -77,13 +87,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             _, text = write_report(args.dir, with_plot=not args.no_plot)
             print(text, end='')
             return 0
-        from .spec import load_campaign
-        spec = load_campaign(args.file)
+        from .spec import REGISTERED_RUN_FUNCTIONS, load_campaign
+        spec = load_campaign(args.file, allow_modules=tuple(args.allow_module),
+                             import_code=False)
         print(f'{spec.name}: {spec.draws} draws x {len(spec.controllers)} controllers = '
               f'{spec.n_runs} runs; drawn: {", ".join(spec.draw_names()) or "nothing"}')
+        if spec.run_function not in REGISTERED_RUN_FUNCTIONS:
+            print(f'note: run function {spec.run_function} was not imported; its checks '
+                  '(coefficients, controller files, scenario) run with `campaign run`')
         return 0
     except CampaignError as exc:
         print(f'campaign: error: {exc}', file=sys.stderr)
+        return 2
+    except MemoryError:
+        print('campaign: error: out of memory', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print('campaign: interrupted; finished runs are stored, run again to resume',

@@ -4,7 +4,15 @@ Executing a campaign: tasks, batches, crash handling and resume.
 A run is one (draw, controller) pair; run ``k = draw_index * n_controllers + c``. Runs
 are grouped into batches (all controllers of consecutive draws), each batch is one job
 on the backend, and each finished batch is written as one Parquet part before the next
-result is awaited. A resume skips every run already stored.
+result is awaited. Tasks are made lazily, batch by batch, so a campaign of any size
+starts storing at once in bounded memory.
+
+The batch layout is fixed when a campaign first runs and kept in its manifest
+(``batch_size``): batch ``b`` is always runs ``[b * size, (b + 1) * size)``, and
+``max_runs`` stops at a batch boundary. A resume therefore runs every run in the same
+batch as an uninterrupted campaign, so a vectorised run function gives bit-identical
+results (only a batch interrupted by a worker crash is re-run run by run). A resume
+skips every run already stored.
 
 Inside a worker every run is isolated: an exception becomes a row with status
 ``error`` and the message; a run the run function reports as ``diverged`` is stored as
@@ -21,10 +29,10 @@ import traceback
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from . import storage
-from .sampling import draws as all_draws
+from .sampling import draw
 from .spec import CampaignSpec, load_run_function
 
 
@@ -70,19 +78,27 @@ class CampaignSummary:
         return 60.0 * self.executed / self.wall_time_s if self.wall_time_s > 0 else 0.0
 
 
-def make_tasks(spec: CampaignSpec) -> list[RunTask]:
-    """Every run of a campaign, in run-index order (same draw for every controller)."""
-    tasks = []
+def task_for(spec: CampaignSpec, run_index: int) -> RunTask:
+    """Return run ``run_index`` of a campaign (its draw is computed here, lazily)."""
     n_c = len(spec.controllers)
-    for d in all_draws(spec):
-        for c, (name, path) in enumerate(spec.controllers):
-            tasks.append(RunTask(
-                run_index=d.index * n_c + c, draw_index=d.index, controller=name,
-                controller_file=path, seed=d.seed, draw=d.values,
-                scenario_file=spec.scenario_file,
-                scenario_overrides=dict(spec.scenario_overrides),
-                max_depth_error=spec.max_depth_error, run_function=spec.run_function))
-    return tasks
+    d = draw(spec, run_index // n_c)
+    name, path = spec.controllers[run_index % n_c]
+    return RunTask(run_index=run_index, draw_index=d.index, controller=name,
+                   controller_file=path, seed=d.seed, draw=d.values,
+                   scenario_file=spec.scenario_file,
+                   scenario_overrides=dict(spec.scenario_overrides),
+                   max_depth_error=spec.max_depth_error, run_function=spec.run_function)
+
+
+def iter_tasks(spec: CampaignSpec) -> Iterator[RunTask]:
+    """Every run of a campaign, lazily, in run-index order (same draw for every controller)."""
+    for i in range(spec.n_runs):
+        yield task_for(spec, i)
+
+
+def make_tasks(spec: CampaignSpec) -> list[RunTask]:
+    """Every run of a campaign as a list (small campaigns, tests); see `iter_tasks`."""
+    return list(iter_tasks(spec))
 
 
 def _base_row(task: RunTask, attempts: int = 1) -> dict[str, Any]:
@@ -181,8 +197,34 @@ def default_batch_size(n_runs: int, n_workers: int, n_controllers: int,
     return draws_per_batch * n_controllers
 
 
-def _chunks(tasks: Sequence[RunTask], size: int) -> list[list[RunTask]]:
-    return [list(tasks[i:i + size]) for i in range(0, len(tasks), size)]
+def _batches(spec: CampaignSpec, size: int, done: set[int],
+             limit: int | None) -> Iterator[list[RunTask]]:
+    """The batches still to run, lazily: aligned ranges of ``size`` runs minus ``done``.
+
+    With ``limit``, stop after the batch that brings the new runs to ``limit`` or more.
+    """
+    started = 0
+    for lo in range(0, spec.n_runs, size):
+        if limit is not None and started >= limit:
+            return
+        batch = [task_for(spec, i) for i in range(lo, min(lo + size, spec.n_runs))
+                 if i not in done]
+        if batch:
+            started += len(batch)
+            yield batch
+
+
+def _layout(out_dir: str | Path, manifest: Mapping[str, Any], spec: CampaignSpec,
+            backend: Any, batch_size: int | None, n_todo: int) -> int:
+    """Batch size: explicit, else the campaign file's, else the manifest's, else new."""
+    size = batch_size or spec.batch_size or manifest.get('batch_size')
+    if not (isinstance(size, int) and size > 0):
+        size = default_batch_size(
+            n_todo, backend.n_workers, len(spec.controllers),
+            getattr(load_run_function(spec.run_function), 'batched', False))
+    if manifest.get('batch_size') is None:
+        storage.update_manifest(out_dir, batch_size=size)
+    return size
 
 
 def run_campaign(spec: CampaignSpec, out_dir: str | Path, backend: Any = None, *,
@@ -192,16 +234,15 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, backend: Any = None, *
     Execute (or resume) a campaign into ``out_dir``; return counts.
 
     ``backend`` defaults to a `LocalBackend` on every core (closed on return when made
-    here). ``max_runs`` stops after that many new runs (the rest is left for a resume).
+    here). ``max_runs`` stops after the batch that reaches that many new runs (the rest
+    is left for a resume). ``batch_size`` overrides the layout kept in the manifest
+    (then a vectorised run function may round differently from the first invocation).
     """
     from .backends import LocalBackend
     t_start = time.perf_counter()
     manifest = storage.prepare(out_dir, spec)
     storage.remove_leftovers(out_dir)
-    done = storage.completed_runs(out_dir)
-    todo = [t for t in make_tasks(spec) if t.run_index not in done]
-    if max_runs is not None:
-        todo = todo[:max(0, max_runs)]
+    done = {i for i in storage.completed_runs(out_dir) if 0 <= i < spec.n_runs}
     own_backend = backend is None
     if own_backend:
         backend = LocalBackend()
@@ -211,10 +252,10 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, backend: Any = None, *
     counts: dict[str, int] = {s: 0 for s in storage.STATUSES}
     bar = _progress(spec.n_runs, len(done), progress)
     try:
-        size = batch_size or spec.batch_size or default_batch_size(
-            len(todo), backend.n_workers, len(spec.controllers),
-            getattr(load_run_function(spec.run_function), 'batched', False))
-        for rows in _execute(backend, _chunks(todo, size), max_attempts):
+        size = _layout(out_dir, manifest, spec, backend, batch_size,
+                       spec.n_runs - len(done))
+        limit = None if max_runs is None else max(0, max_runs)
+        for rows in _execute(backend, _batches(spec, size, done, limit), max_attempts):
             storage.write_part(out_dir, rows, metadata)
             for r in rows:
                 counts[r['status']] = counts.get(r['status'], 0) + 1
@@ -238,21 +279,22 @@ def _progress(total: int, initial: int, enabled: bool) -> Any:
 def _execute(backend: Any, batches: Iterable[list[RunTask]],
              max_attempts: int) -> Iterable[list[dict[str, Any]]]:
     """Yield the rows of each finished batch; isolate and retry runs of crashed workers."""
-    queue = deque(batches)
+    queue = iter(batches)     # pulled lazily: at most `window` batches exist at once
+    pending: list[RunTask] | None = next(queue, None)
     suspects: deque[RunTask] = deque()
     attempts: dict[int, int] = {}
     in_flight: dict[Any, list[RunTask]] = {}
     window = max(1, 2 * backend.n_workers)
-    while queue or suspects or in_flight:
+    while pending is not None or suspects or in_flight:
         if suspects:
             # After a crash: drain, then run the suspects alone, one at a time.
             if not in_flight:
                 task = suspects.popleft()
                 in_flight[backend.submit(execute_batch, [task])] = [task]
         else:
-            while queue and len(in_flight) < window:
-                batch = queue.popleft()
-                in_flight[backend.submit(execute_batch, batch)] = batch
+            while pending is not None and len(in_flight) < window:
+                in_flight[backend.submit(execute_batch, pending)] = pending
+                pending = next(queue, None)
         for fut in backend.wait_first(list(in_flight)):
             batch = in_flight.pop(fut)
             try:

@@ -38,6 +38,20 @@ TOP_KEYS = ('name', 'seed', 'draws', 'controllers', 'scenario', 'uncertainty',
 COEFFICIENT_KEYS = ('spread', 'distribution', 'only', 'exclude', 'per_coefficient')
 DISTRIBUTIONS = ('uniform', 'normal')
 DEFAULT_RUN_FUNCTION = 'auv_dive_campaign.batched:run'  # closed_loop:run = one at a time
+#: Run functions a campaign may name without ``allow_modules`` (this package's own).
+REGISTERED_RUN_FUNCTIONS = (
+    'auv_dive_campaign.batched:run',
+    'auv_dive_campaign.closed_loop:run',
+    'auv_dive_campaign.synthetic:run',
+    'auv_dive_campaign.synthetic:run_batched',
+)
+#: Upper bounds that keep a typo from starting a campaign that cannot finish.
+MAX_DRAWS = 1_000_000
+MAX_CONTROLLERS = 64
+MAX_RUNS = 10_000_000
+MAX_DURATION_S = 86_400.0          # simulated time of one run, s (one day)
+MAX_FILE_BYTES = 1024 * 1024       # a campaign file is a few kB
+MAX_NESTING = 32                   # mapping/list depth of a campaign file
 _NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_\-]*$')
 
 
@@ -93,6 +107,7 @@ class CampaignSpec:
     max_depth_error: float | None
     run_function: str = DEFAULT_RUN_FUNCTION
     batch_size: int | None = None
+    allow_modules: tuple[str, ...] = ()
     source_text: str = ''
     source_path: str = ''
     extra: dict[str, Any] = field(default_factory=dict)
@@ -233,12 +248,46 @@ def resolve_file(name: Any, key: str, base: Path | None) -> Path:
     raise _fail(key, f'file {name!r} not found (looked in {looked})')
 
 
-def load_run_function(ref: str, key: str = 'run_function') -> Any:
-    """Import ``module:function`` and return the function."""
-    import importlib
-    if not isinstance(ref, str) or ref.count(':') != 1:
+def _split_ref(ref: Any, key: str) -> tuple[str, str]:
+    if not isinstance(ref, str) or ref.count(':') != 1 or not all(
+            part and all(p.isidentifier() for p in part.split('.'))
+            for part in ref.split(':')):
         raise _fail(key, f'expected "module:function", got {ref!r}')
     module_name, func_name = ref.split(':')
+    return module_name, func_name
+
+
+def is_allowed_run_function(ref: str, allow_modules: tuple[str, ...] = ()) -> bool:
+    """Tell whether ``ref`` is registered or its module was explicitly allowed."""
+    return ref in REGISTERED_RUN_FUNCTIONS or ref.split(':')[0] in allow_modules
+
+
+def check_run_function(ref: Any, allow_modules: tuple[str, ...] = (),
+                       key: str = 'run_function') -> str:
+    """Check a run-function reference without importing anything; return it.
+
+    A campaign file is untrusted input: it may name one of `REGISTERED_RUN_FUNCTIONS`,
+    or a function of a module the user allowed explicitly (``--allow-module``).
+    """
+    module_name, _ = _split_ref(ref, key)
+    if not is_allowed_run_function(ref, allow_modules):
+        known = ', '.join(REGISTERED_RUN_FUNCTIONS)
+        raise _fail(key, f'{ref!r} is not a registered run function ({known}); to run '
+                         f'code from module {module_name!r} pass --allow-module '
+                         f'{module_name} (allow_modules)')
+    return str(ref)
+
+
+def load_run_function(ref: str, key: str = 'run_function',
+                      allow_modules: tuple[str, ...] | None = None) -> Any:
+    """Import ``module:function`` and return the function.
+
+    With ``allow_modules`` given, ``ref`` must pass `check_run_function` first.
+    """
+    import importlib
+    module_name, func_name = _split_ref(ref, key)
+    if allow_modules is not None:
+        check_run_function(ref, allow_modules, key)
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
@@ -252,7 +301,12 @@ def load_run_function(ref: str, key: str = 'run_function') -> Any:
 def _hook(run_function: str, name: str) -> Any:
     """Return the validation hook ``name`` of the run function's module, or None."""
     import importlib
-    return getattr(importlib.import_module(run_function.split(':')[0]), name, None)
+    module_name = run_function.split(':')[0]
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise _fail('run_function', f'cannot import {module_name!r}: {exc}') from exc
+    return getattr(module, name, None)
 
 
 def _check_controller_file(run_function: str, path: Path, key: str) -> None:
@@ -280,9 +334,56 @@ def _check_scenario(run_function: str, path: Path | None, overrides: dict[str, A
         raise _fail('scenario', str(exc)) from exc
 
 
+def _check_nesting(data: Any, limit: int = MAX_NESTING) -> None:
+    """Refuse a document nested deeper than ``limit`` (iteratively: no recursion)."""
+    stack = [(data, 1)]
+    seen: set[int] = set()      # YAML aliases share nodes: visit each container once
+    while stack:
+        node, depth = stack.pop()
+        if depth > limit:
+            msg = f'campaign file nests deeper than {limit} levels'
+            raise CampaignConfigError(msg)
+        if isinstance(node, (Mapping, list, tuple)):
+            if id(node) in seen:
+                continue
+            seen.add(id(node))
+        if isinstance(node, Mapping):
+            stack.extend((v, depth + 1) for v in node.values())
+        elif isinstance(node, (list, tuple)):
+            stack.extend((v, depth + 1) for v in node)
+
+
+def _check_duration(overrides: Mapping[str, Any], scenario_file: str | None) -> None:
+    """Bound the simulated time of a run (override, else the scenario file's value)."""
+    key, value = 'scenario.overrides.duration', overrides.get('duration')
+    if value is None and scenario_file:
+        try:
+            scen = yaml.safe_load(Path(scenario_file).read_text(encoding='utf8'))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError):
+            return      # the run function's check_scenario reports an unreadable file
+        value = scen.get('duration') if isinstance(scen, Mapping) else None
+        key = 'scenario.file (duration)'
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return      # the run function's check_scenario names a non-number
+    if not value <= MAX_DURATION_S:     # also NaN; <= 0 is the run function's to refuse
+        raise _fail(key, f'duration must be <= {MAX_DURATION_S:g} s (one run), '
+                         f'got {value!r}')
+
+
 def parse_campaign(data: Any, *, source_text: str = '', source_path: str = '',
-                   base_dir: Path | None = None, check_files: bool = True) -> CampaignSpec:
-    """Validate a campaign mapping (already parsed YAML) and return a `CampaignSpec`."""
+                   base_dir: Path | None = None, check_files: bool = True,
+                   allow_modules: tuple[str, ...] = (),
+                   import_code: bool = True) -> CampaignSpec:
+    """Validate a campaign mapping (already parsed YAML) and return a `CampaignSpec`.
+
+    ``allow_modules``: modules whose functions may be named as ``run_function`` besides
+    the registered ones. ``import_code=False`` (``campaign validate``) never imports a
+    module that is not this package's: the checks of such a run function's hooks
+    (coefficient names, controller files, scenario) are skipped.
+    """
+    _check_nesting(data)
     if not isinstance(data, Mapping):
         msg = f'campaign file must hold a mapping at the top level, got {type(data).__name__}'
         raise CampaignConfigError(msg)
@@ -298,16 +399,24 @@ def parse_campaign(data: Any, *, source_text: str = '', source_path: str = '',
     draws = data.get('draws')
     if isinstance(draws, bool) or not isinstance(draws, int) or draws <= 0:
         raise _fail('draws', f'must be an integer > 0, got {draws!r}')
+    if draws > MAX_DRAWS:
+        raise _fail('draws', f'must be <= {MAX_DRAWS} (split a larger study into '
+                             f'campaigns with different seeds), got {draws}')
 
-    run_function = data.get('run_function', DEFAULT_RUN_FUNCTION)
-    if check_files:
+    allow_modules = tuple(allow_modules)
+    run_function = check_run_function(data.get('run_function', DEFAULT_RUN_FUNCTION),
+                                      allow_modules)
+    registered = run_function in REGISTERED_RUN_FUNCTIONS
+    hooks = check_files and (registered or import_code)
+    if hooks:
         load_run_function(run_function)
-    elif not isinstance(run_function, str) or ':' not in run_function:
-        raise _fail('run_function', f'expected "module:function", got {run_function!r}')
 
     ctrl = data.get('controllers')
     if not isinstance(ctrl, Mapping) or not ctrl:
         raise _fail('controllers', f'expected a non-empty mapping name: params_file, got {ctrl!r}')
+    if len(ctrl) > MAX_CONTROLLERS or draws * len(ctrl) > MAX_RUNS:
+        raise _fail('controllers', f'{draws} draws x {len(ctrl)} controllers is more than '
+                                   f'{MAX_RUNS} runs (at most {MAX_CONTROLLERS} controllers)')
     controllers = []
     for cname, cfile in ctrl.items():
         key = f'controllers.{cname}'
@@ -315,7 +424,8 @@ def parse_campaign(data: Any, *, source_text: str = '', source_path: str = '',
             raise _fail(key, 'controller name must be a word (letters, digits, _ or -)')
         if check_files:
             path = resolve_file(cfile, key, base_dir)
-            _check_controller_file(run_function, path, key)
+            if hooks:
+                _check_controller_file(run_function, path, key)
             controllers.append((cname, str(path)))
         else:
             controllers.append((cname, str(cfile)))
@@ -336,6 +446,7 @@ def parse_campaign(data: Any, *, source_text: str = '', source_path: str = '',
     if not isinstance(overrides, Mapping):
         raise _fail('scenario.overrides', f'expected a mapping, got {overrides!r}')
     overrides = dict(overrides)
+    _check_duration(overrides, scenario_file if check_files else None)
 
     unc = data.get('uncertainty') or {}
     if not isinstance(unc, Mapping):
@@ -354,7 +465,7 @@ def parse_campaign(data: Any, *, source_text: str = '', source_path: str = '',
                 raise _fail(f'uncertainty.{qname}', f'must stay >= 0, got {dist.to_dict()}')
         quantities.append((qname, dist))
     coefs = CoefficientSpread()
-    if unc.get('coefficients') is not None:
+    if unc.get('coefficients') is not None and hooks:
         coefs = _parse_coefficients(unc['coefficients'], coefficient_names(run_function))
 
     div = data.get('divergence') or {}
@@ -379,32 +490,48 @@ def parse_campaign(data: Any, *, source_text: str = '', source_path: str = '',
         scenario_file=scenario_file, scenario_overrides=overrides,
         quantities=tuple(quantities), coefficients=coefs, max_depth_error=max_err,
         run_function=run_function, batch_size=batch, source_text=source_text,
-        source_path=source_path)
-    if check_files:
+        source_path=source_path, allow_modules=allow_modules)
+    if hooks:
         _check_scenario(run_function, Path(scenario_file) if scenario_file else None,
                         overrides)
     return spec
 
 
 def loads_campaign(text: str, *, source_path: str = '', base_dir: Path | None = None,
-                   check_files: bool = True) -> CampaignSpec:
-    """Parse and validate campaign YAML text."""
+                   check_files: bool = True, allow_modules: tuple[str, ...] = (),
+                   import_code: bool = True) -> CampaignSpec:
+    """Parse and validate campaign YAML text (see `parse_campaign`)."""
+    where = source_path or '<text>'
+    if len(text) > MAX_FILE_BYTES:
+        msg = f'campaign file {where} is larger than {MAX_FILE_BYTES} bytes'
+        raise CampaignConfigError(msg)
     try:
         data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        msg = f'invalid campaign YAML {source_path or "<text>"}: {exc}'
+    except (yaml.YAMLError, RecursionError, ValueError) as exc:
+        what = ' '.join(str(exc).split()) or type(exc).__name__
+        msg = f'invalid campaign YAML {where}: {what}'
         raise CampaignConfigError(msg) from exc
     return parse_campaign(data, source_text=text, source_path=source_path,
-                          base_dir=base_dir, check_files=check_files)
+                          base_dir=base_dir, check_files=check_files,
+                          allow_modules=allow_modules, import_code=import_code)
 
 
-def load_campaign(path: str | Path, *, check_files: bool = True) -> CampaignSpec:
-    """Read and validate a campaign file."""
+def load_campaign(path: str | Path, *, check_files: bool = True,
+                  allow_modules: tuple[str, ...] = (),
+                  import_code: bool = True) -> CampaignSpec:
+    """Read and validate a campaign file (UTF-8, at most `MAX_FILE_BYTES`)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        if path.stat().st_size > MAX_FILE_BYTES:
+            msg = f'campaign file {str(path)!r} is larger than {MAX_FILE_BYTES} bytes'
+            raise CampaignConfigError(msg)
+        text = path.read_bytes().decode('utf8')
     except OSError as exc:
-        msg = f'cannot read campaign file {str(path)!r}: {exc}'
+        msg = f'cannot read campaign file {str(path)!r}: {exc.strerror or exc}'
+        raise CampaignConfigError(msg) from exc
+    except UnicodeDecodeError as exc:
+        msg = f'campaign file {str(path)!r} is not UTF-8 text (byte {exc.start})'
         raise CampaignConfigError(msg) from exc
     return loads_campaign(text, source_path=str(path.resolve()),
-                          base_dir=path.resolve().parent, check_files=check_files)
+                          base_dir=path.resolve().parent, check_files=check_files,
+                          allow_modules=allow_modules, import_code=import_code)

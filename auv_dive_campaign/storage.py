@@ -3,14 +3,19 @@ Campaign output directory: inputs, manifest and results as Parquet part files.
 
 Layout of ``OUT/``::
 
-    manifest.json              campaign name, digest, package/library versions, inputs
+    manifest.json              campaign name, digest, package/library versions, inputs,
+                               batch layout
+    manifest-parts.jsonl       the manifest's part ledger: one JSON line per part file
+                               (name, sha256, rows, bytes), appended as parts are written
     inputs/campaign.yaml       the campaign file exactly as given
     inputs/<name>.yaml         copies of the controller params and scenario files
     results/part-*.parquet     one row per finished run, one file per finished batch
 
-A part file is written to a hidden temporary name, fsynced and atomically renamed, so a
-process that dies loses at most the batches still running; a resume reads every part
-and skips the runs found there.
+A part file is written to a hidden temporary name and fsynced; its SHA-256 is appended
+to the ledger (fsynced), then it is atomically renamed, so a process that dies loses at
+most the batches still running, and every part file has a checksum. A resume and a
+report verify every part against the ledger first: a part that was altered, truncated
+or is not in the ledger stops them with a one-line `StorageError` naming the file.
 """
 from __future__ import annotations
 
@@ -32,6 +37,7 @@ from .spec import CampaignSpec
 RESULTS = 'results'
 INPUTS = 'inputs'
 MANIFEST = 'manifest.json'
+LEDGER = 'manifest-parts.jsonl'
 INT_COLUMNS = ('run_index', 'draw_index', 'seed', 'attempts')
 STR_COLUMNS = ('controller', 'status', 'message', 'worker')
 #: Columns every row has, in this order; then ``draw.*``, then the metrics.
@@ -102,6 +108,7 @@ def manifest_for(spec: CampaignSpec) -> dict[str, Any]:
         'platform': platform.platform(),
         'created_utc': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
         'inputs': inputs,
+        'parts_ledger': LEDGER,
     }
 
 
@@ -141,10 +148,63 @@ def read_manifest(out_dir: str | Path) -> dict[str, Any]:
     """Read ``manifest.json`` of an output directory."""
     path = Path(out_dir) / MANIFEST
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        msg = f'cannot read campaign manifest {str(path)!r}: {exc}'
+        manifest = json.loads(path.read_text(encoding='utf8'))
+    except (OSError, ValueError, RecursionError) as exc:
+        what = getattr(exc, 'strerror', None) or exc
+        msg = f'cannot read campaign manifest {str(path)!r}: {what}'
         raise StorageError(msg) from exc
+    if not isinstance(manifest, dict):
+        msg = f'campaign manifest {str(path)!r} is not a JSON object'
+        raise StorageError(msg)
+    return manifest
+
+
+def update_manifest(out_dir: str | Path, **entries: Any) -> dict[str, Any]:
+    """Add ``entries`` to ``manifest.json`` (atomic rewrite); return the new manifest."""
+    manifest = read_manifest(out_dir)
+    manifest.update(entries)
+    _write_atomic(Path(out_dir) / MANIFEST, json.dumps(manifest, indent=2).encode())
+    return manifest
+
+
+def read_ledger(out_dir: str | Path) -> dict[str, dict[str, Any]]:
+    """Return the part ledger: part file name -> entry (sha256, rows, bytes).
+
+    A torn last line (the process died while appending it) is ignored: the rename of
+    its part comes after the append, so that part does not exist.
+    """
+    path = Path(out_dir) / LEDGER
+    try:
+        lines = path.read_bytes().split(b'\n')
+    except FileNotFoundError:
+        return {}
+    except OSError as exc:
+        msg = f'cannot read the part ledger {str(path)!r}: {exc.strerror or exc}'
+        raise StorageError(msg) from exc
+    out: dict[str, dict[str, Any]] = {}
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+            name = entry['part']
+            if not isinstance(name, str) or not isinstance(entry.get('sha256'), str):
+                raise TypeError(name)
+        except (ValueError, KeyError, TypeError, RecursionError) as exc:
+            if i == len(lines) - 1 or (i == len(lines) - 2 and not lines[-1].strip()):
+                continue       # torn last line
+            msg = f'part ledger {str(path)!r} line {i + 1} is corrupt'
+            raise StorageError(msg) from exc
+        out[name] = entry
+    return out
+
+
+def _append_ledger(out_dir: Path, entry: Mapping[str, Any]) -> None:
+    path = out_dir / LEDGER
+    with open(path, 'ab') as fh:
+        fh.write(json.dumps(dict(entry), sort_keys=True).encode() + b'\n')
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def _column(name: str, values: list[Any]) -> pa.Array:
@@ -174,18 +234,58 @@ def rows_to_table(rows: Iterable[Mapping[str, Any]],
 
 def write_part(out_dir: str | Path, rows: Iterable[Mapping[str, Any]],
                metadata: Mapping[str, str] | None = None) -> Path:
-    """Write finished runs as a new part file (atomic rename); return its path."""
+    """Write finished runs as a new part file (checksum in the ledger, atomic rename)."""
     table = rows_to_table(rows, metadata)
-    results = Path(out_dir) / RESULTS
+    out = Path(out_dir)
+    results = out / RESULTS
     name = f'part-{time.time_ns():020d}-{os.getpid()}-{table.column("run_index")[0]}.parquet'
     final = results / name
     tmp = results / f'.{name}.tmp'
     pq.write_table(table, tmp)
     with open(tmp, 'rb+') as fh:
         os.fsync(fh.fileno())
+    _append_ledger(out, {'part': name, 'sha256': _sha256(tmp), 'rows': table.num_rows,
+                         'bytes': tmp.stat().st_size})
     os.replace(tmp, final)
     _fsync_dir(results)
     return final
+
+
+def verified_parts(out_dir: str | Path) -> list[Path]:
+    """Finished part files, each checked against its ledger SHA-256.
+
+    Raises:
+        StorageError: a part is not in the ledger or its checksum differs (altered,
+            truncated or foreign file), naming the file.
+    """
+    ledger = read_ledger(out_dir)
+    parts = part_files(out_dir)
+    for p in parts:
+        entry = ledger.get(p.name)
+        if entry is None:
+            msg = (f'result part {str(p)!r} has no checksum in {LEDGER} (not written by '
+                   f'this campaign run); move it away to re-run its runs')
+            raise StorageError(msg)
+        try:
+            digest = _sha256(p)
+        except OSError as exc:
+            msg = f'cannot read result part {str(p)!r}: {exc.strerror or exc}'
+            raise StorageError(msg) from exc
+        if digest != entry['sha256']:
+            msg = (f'result part {str(p)!r} fails its checksum (sha256 {digest[:12]}..., '
+                   f'recorded {str(entry["sha256"])[:12]}...): altered or corrupt; '
+                   f'move it away to re-run its runs')
+            raise StorageError(msg)
+    return parts
+
+
+def _read_part(p: Path, columns: list[str] | None = None) -> pa.Table:
+    try:
+        return pq.read_table(p, columns=columns)
+    except (OSError, pa.ArrowException, ValueError) as exc:
+        what = ' '.join(str(exc).split())[:200]
+        msg = f'unreadable result part {str(p)!r}: {what}'
+        raise StorageError(msg) from exc
 
 
 def part_files(out_dir: str | Path) -> list[Path]:
@@ -203,18 +303,19 @@ def remove_leftovers(out_dir: str | Path) -> int:
 
 
 def read_results(out_dir: str | Path) -> pa.Table:
-    """Read every finished run, one row per run index (first written wins), sorted."""
-    parts = part_files(out_dir)
+    """Read every finished run, one row per run index (first written wins), sorted.
+
+    Every part is verified against the ledger first (`verified_parts`).
+    """
+    parts = verified_parts(out_dir)
     if not parts:
         return rows_to_table([])
-    tables = []
-    for p in parts:
-        try:
-            tables.append(pq.read_table(p))
-        except (OSError, pa.ArrowInvalid) as exc:
-            msg = f'unreadable result part {str(p)!r}: {exc}'
-            raise StorageError(msg) from exc
-    table = pa.concat_tables(tables, promote_options='default')
+    tables = [_read_part(p) for p in parts]
+    try:
+        table = pa.concat_tables(tables, promote_options='default')
+    except (pa.ArrowException, ValueError) as exc:
+        msg = f'result parts of {str(out_dir)!r} do not fit together: {exc}'
+        raise StorageError(msg) from exc
     seen: set[int] = set()
     keep = []
     for i, idx in enumerate(table.column('run_index').to_pylist()):
@@ -226,8 +327,8 @@ def read_results(out_dir: str | Path) -> pa.Table:
 
 
 def completed_runs(out_dir: str | Path) -> set[int]:
-    """Run indices already stored."""
+    """Run indices already stored (parts verified, see `verified_parts`)."""
     indices: set[int] = set()
-    for p in part_files(out_dir):
-        indices.update(pq.read_table(p, columns=['run_index']).column(0).to_pylist())
+    for p in verified_parts(out_dir):
+        indices.update(_read_part(p, ['run_index']).column(0).to_pylist())
     return indices

@@ -30,9 +30,9 @@ def test_dask_local_cluster_matches_local_pool(synth_campaign, tmp_path: Path,
         assert dask.n_workers == 2
         s = run_campaign(spec, tmp_path / 'dask', dask, batch_size=3, max_runs=13,
                          progress=False)
-        assert s.executed == 13
+        assert s.executed == 15  # whole batches of 3 up to >= 13
         s = run_campaign(spec, tmp_path / 'dask', dask, batch_size=3, progress=False)
-        assert s.already_done == 13 and s.executed == 17
+        assert s.already_done == 15 and s.executed == 15
     a, b = storage.read_results(tmp_path / 'pool'), storage.read_results(tmp_path / 'dask')
     assert a.num_rows == b.num_rows == 30
     assert stable(a) == stable(b)

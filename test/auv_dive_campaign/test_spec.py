@@ -63,10 +63,14 @@ def test_per_coefficient_and_exclude(synth_campaign) -> None:
     ({'uncertainty__dfz_coefficient': {'beta': [1, 2]}}, r"unknown distribution 'beta'"),
     ({'durations': 3}, r"'durations'.*unknown key"),
     ({'divergence__max_depth_error': 0.0}, r'max_depth_error.*> 0'),
-    ({'run_function': 'auv_dive_campaign.synthetic:nope'}, r"run_function.*no function 'nope'"),
-    ({'run_function': 'no_such_module:run'}, r"run_function.*cannot import 'no_such_module'"),
-    ({'run_function': 'auv_dive_campaign.storage:read_results'},
-     r"uncertainty.coefficients.*no coefficient_names"),
+    ({'run_function': 'auv_dive_campaign.synthetic:nope'},
+     r"run_function.*not a registered run function"),
+    ({'run_function': 'no_such_module:run'},
+     r"run_function.*not a registered.*--allow-module no_such_module"),
+    ({'run_function': 'os:system'}, r"run_function.*'os:system' is not a registered"),
+    ({'run_function': 'a.b'}, r'run_function.*expected "module:function"'),
+    ({'draws': 10**9}, r"'draws'.*must be <= 1000000"),
+    ({'scenario__overrides__duration': 1e9}, r'duration must be <= 86400 s'),
 ])
 def test_bad_files_name_the_key(synth_campaign, change: dict, match: str) -> None:
     path = _edit(synth_campaign(), **change)
@@ -97,3 +101,39 @@ def test_distribution_forms() -> None:
         parse_distribution('big', 'k')
     with pytest.raises(CampaignConfigError, match=r"k.normal.*list"):
         parse_distribution({'normal': 3}, 'k')
+
+
+def test_allowed_module_run_function(synth_campaign, tmp_path: Path,
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """A user module runs only when allowed; validate-style loading never imports it."""
+    (tmp_path / 'user_runs.py').write_text(
+        'from auv_dive_campaign.synthetic import (check_controller_file, coefficient_names,'
+        ' run)\n'
+        'open(__file__ + ".imported", "w").close()\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = _edit(synth_campaign(), run_function='user_runs:run')
+    with pytest.raises(CampaignConfigError, match='not a registered run function'):
+        load_campaign(path)
+    spec = load_campaign(path, allow_modules=('user_runs',), import_code=False)
+    assert spec.run_function == 'user_runs:run'
+    assert not (tmp_path / 'user_runs.py.imported').exists()   # never imported
+    spec = load_campaign(path, allow_modules=('user_runs',))
+    assert (tmp_path / 'user_runs.py.imported').exists()
+    assert dict(spec.coefficients.spreads) == {'gain': 0.2, 'damping': 0.2}
+
+
+@pytest.mark.parametrize('content, match', [
+    (b'name: x\ndraws: 3\n\xff\xfe\n', r'not UTF-8 text \(byte 17\)'),
+    (b'a: ' + b'[' * 5000 + b']' * 5000 + b'\n', r'invalid campaign YAML|nests deeper'),
+    (b'a: ' + b'[' * 40 + b']' * 40 + b'\n', r'nests deeper than 32 levels'),
+    (b'# ' + b'x' * (1024 * 1024 + 10) + b'\n', r'larger than 1048576 bytes'),
+    (b'a: &a [1, 2]\nb: &b [*a, *a, *a]\nc: &c [*b, *b, *b]\nd: [*c, *c, *c, *c]\n',
+     r"unknown key"),
+])
+def test_hostile_campaign_files_one_line_error(tmp_path: Path, content: bytes,
+                                               match: str) -> None:
+    path = tmp_path / 'hostile.yaml'
+    path.write_bytes(content)
+    with pytest.raises(CampaignConfigError, match=match) as info:
+        load_campaign(path)
+    assert '\n' not in str(info.value)
