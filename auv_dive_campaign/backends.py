@@ -151,11 +151,15 @@ class DaskBackend:
         if scheduler:
             self.client = Client(scheduler)
         else:
-            # processes=False talks in-process (inproc://): no socket, no host to bind
-            where = {'host': '127.0.0.1'} if processes else {}
+            # processes=False talks in-process (inproc://): no socket, no host to bind.
+            # The scheduler always serves HTTP (health routes); without a dashboard it
+            # gets a free port on 127.0.0.1 and no Bokeh dashboard.
+            where: dict[str, Any] = {'host': '127.0.0.1'} if processes else {}
+            address = dashboard_address(dashboard)
             self._cluster = LocalCluster(
                 n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                processes=processes, dashboard_address=dashboard_address(dashboard),
+                processes=processes, dashboard_address=address or '127.0.0.1:0',
+                scheduler_kwargs={'dashboard': address is not None},
                 silence_logs=logging.WARNING, **where)
             self.client = Client(self._cluster)
         if workers and scheduler is None:
