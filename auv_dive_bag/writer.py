@@ -9,9 +9,17 @@ Layout written (as rosbag2 Jazzy's MCAP storage plugin does)::
                                record (serialized_metadata) at close
 
 Chunks are closed when they exceed ``chunk_size`` bytes or when ``chunk_interval`` seconds
-have passed since the last flush, whichever is first, and flushed to the OS: after a crash
+have passed since the last flush, whichever is first, and written to the OS: after a crash
 (SIGKILL) at most the messages of the last ``chunk_interval`` seconds are lost and
 :func:`auv_dive_bag.recover.recover` rebuilds a finished bag from the rest.
+
+When a write fails (disk full, file-size limit) the writer degrades instead of leaving a
+broken file: the MCAP is cut back to its last complete chunk and finished (see
+`auv_dive_bag.mcapfile.McapFile.close_after_failure`), metadata.yaml is written for the
+messages that file holds, and `BagWriteError` says in one line what was kept and lost.
+The offered QoS of a topic is fixed when its channel is registered: metadata.yaml, the
+channel metadata and the embedded ``rosbag2`` record always carry the same list (readers
+such as rosbags match channels to metadata.yaml topics by it).
 """
 from __future__ import annotations
 
@@ -24,16 +32,15 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import yaml
-from mcap.writer import CompressionType, Writer
 
 from .errors import BagExistsError, BagWriteError
+from .mcapfile import McapFile
 from .msgdefs import msgdef
 
 METADATA_VERSION = 9          # rosbag2 Jazzy writes version 9
 ROS_DISTRO = 'jazzy'
 RUN_CONFIG_RECORD = 'auv_dive.run_config'
-COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                'none': CompressionType.NONE}
+COMPRESSIONS = {'zstd': 'zstd', 'lz4': 'lz4', 'none': ''}   # name -> MCAP chunk compression
 # rmw "infinite" duration as rosbag2 writes it
 INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 
@@ -198,10 +205,14 @@ def build_metadata(bag: Path, files: Sequence[tuple[str, int, int, int]],
 
 
 def write_metadata_yaml(bag: Path, metadata: Mapping[str, Any]) -> None:
-    """Write ``metadata.yaml`` atomically (tmp file + rename)."""
+    """Write ``metadata.yaml`` atomically (tmp file + rename; no tmp file left on failure)."""
     tmp = bag / 'metadata.yaml.tmp'
-    tmp.write_text(yaml.safe_dump(dict(metadata), sort_keys=False), encoding='utf8')
-    tmp.replace(bag / 'metadata.yaml')
+    try:
+        tmp.write_text(yaml.safe_dump(dict(metadata), sort_keys=False), encoding='utf8')
+        tmp.replace(bag / 'metadata.yaml')
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 class BagWriter:
@@ -212,7 +223,7 @@ class BagWriter:
         compression: chunk compression, 'zstd', 'lz4' or 'none'.
         chunk_size: chunk size limit before compression, bytes (> 0).
         chunk_interval: longest time a message waits in memory before its chunk is written
-            and flushed to the OS, s (> 0). This bounds the loss after a crash.
+            to the OS, s (> 0). This bounds the loss after a crash.
         run_config: string key/values stored as the MCAP metadata record
             ``auv_dive.run_config`` (see :func:`run_config`), written at open.
         custom_data: rosbag2 custom_data for metadata.yaml (strings).
@@ -220,7 +231,8 @@ class BagWriter:
         fsync: also ``os.fsync`` at every flush (survives power loss, slower).
 
     Raises:
-        BagExistsError, BagWriteError: at construction, before anything is recorded.
+        BagExistsError, BagWriteError: at construction, before anything is recorded (the
+            bag directory is removed again if it was created).
     """
 
     def __init__(self, path: str | os.PathLike[str], *, compression: str = 'zstd',
@@ -240,6 +252,7 @@ class BagWriter:
             raise BagWriteError(msg)
         self.path = check_output(path)
         self.compression = compression
+        self.chunk_size = int(chunk_size)
         self.chunk_interval = float(chunk_interval)
         self.fsync = fsync
         self.custom_data: dict[str, str] = dict(custom_data or {})
@@ -247,32 +260,69 @@ class BagWriter:
         self.topics: dict[str, TopicRecord] = {}
         self._by_id: dict[int, TopicRecord] = {}
         self._schemas: dict[str, int] = {}
-        self._start = 2**63 - 1
-        self._end = 0
         self._closed = False
+        self.failure: str | None = None    # one line: why writing stopped early
         self.filename = f'{self.path.name}_0.mcap'
+        self._last_flush = time.monotonic()
         try:
             self.path.mkdir()
-            self._file = open(self.path / self.filename, 'wb')  # noqa: SIM115
         except OSError as exc:
             msg = f'cannot create bag {str(self.path)!r}: {exc.strerror or exc}'
             raise BagWriteError(msg) from exc
-        self._mcap = Writer(self._file, chunk_size=chunk_size,
-                            compression=COMPRESSIONS[compression])
-        self._guard(self._mcap.start, 'ros2', f'auv_dive_bag/{package_version()}')
-        if self.run_config:
-            self._guard(self._mcap.add_metadata, RUN_CONFIG_RECORD, self.run_config)
-        for name, (media, data) in (attachments or {}).items():
-            self._guard(self._mcap.add_attachment, time.time_ns(), time.time_ns(), name,
-                        media, data)
-        self.flush()
+        try:
+            self._file = open(self.path / self.filename, 'wb', buffering=0)  # noqa: SIM115
+            self._mcap = McapFile(self._file, COMPRESSIONS[compression], 'ros2',
+                                  f'auv_dive_bag/{package_version()}')
+            if self.run_config:
+                self._mcap.add_metadata(RUN_CONFIG_RECORD, self.run_config)
+            for name, (media, data) in (attachments or {}).items():
+                now = time.time_ns()
+                self._mcap.add_attachment(now, now, name, media, data)
+        except OSError as exc:
+            self.discard()
+            msg = f'cannot create bag {str(self.path)!r}: {exc.strerror or exc}'
+            raise BagWriteError(msg) from exc
+
+    def discard(self) -> None:
+        """Remove the bag directory this writer created (a start that failed)."""
+        import shutil
+        self._closed = True
+        f = getattr(self, '_file', None)
+        if f is not None:
+            f.close()
+        shutil.rmtree(self.path, ignore_errors=True)
+
+    def _failed(self, exc: OSError) -> BagWriteError:
+        """Degrade after a failed write: keep the complete chunks, finish, metadata.yaml."""
+        if self.failure is not None:
+            return BagWriteError(self.failure)
+        lost = self._mcap.uncommitted_messages
+        done = self._mcap.close_after_failure()
+        committed = self._mcap.committed.channel_counts
+        for rec in self.topics.values():
+            rec.count = committed.get(rec.channel_id, 0)
+        meta_note = ''
+        try:
+            write_metadata_yaml(self.path, self.metadata())
+        except OSError as err:
+            meta_note = f'; metadata.yaml not written ({err.strerror or err})'
+        self._closed = True
+        try:
+            self._file.close()
+        except OSError:
+            pass
+        self.failure = (f'writing bag {str(self.path)!r} failed: {exc.strerror or exc}; '
+                        f'kept {self.message_count} messages, {done}, lost the {lost} '
+                        f'message(s) of the open chunk{meta_note}')
+        return BagWriteError(self.failure)
 
     def _guard(self, fn: Any, *args: Any) -> Any:
+        if self.failure is not None:
+            raise BagWriteError(self.failure)
         try:
             return fn(*args)
         except OSError as exc:
-            msg = f'writing bag {str(self.path)!r} failed: {exc.strerror or exc}'
-            raise BagWriteError(msg) from exc
+            raise self._failed(exc) from exc
 
     def add_topic(self, name: str, msgtype: str, qos: Sequence[Mapping[str, Any]] = (),
                   *, definition: str | None = None, rihs01: str | None = None,
@@ -280,6 +330,7 @@ class BagWriter:
         """Register a topic (schema once per type + channel); return its channel id.
 
         ``definition``/``rihs01`` default to the type store's (see msgdefs.msgdef).
+        ``qos`` is the topic's offered QoS for the whole bag.
         """
         if name in self.topics:
             msg = f'topic {name!r} is registered already'
@@ -287,39 +338,51 @@ class BagWriter:
         if definition is None or rihs01 is None:
             definition, rihs01 = msgdef(msgtype)
         if msgtype not in self._schemas:
-            self._schemas[msgtype] = self._guard(self._mcap.register_schema, msgtype,
-                                                 'ros2msg', definition.encode())
+            sid = len(self._schemas) + 1
+            self._guard(self._mcap.add_schema, sid, msgtype, 'ros2msg', definition.encode())
+            self._schemas[msgtype] = sid
         qos_list = [dict(q) for q in qos]
         meta = {'offered_qos_profiles': dump_qos(qos_list), 'topic_type_hash': rihs01}
-        cid = self._guard(self._mcap.register_channel, name, serialization_format,
-                          self._schemas[msgtype], meta)
+        cid = len(self.topics) + 1
+        self._guard(self._mcap.add_channel, cid, self._schemas[msgtype], name,
+                    serialization_format, meta)
         rec = TopicRecord(name, msgtype, cid, rihs01, serialization_format, qos_list)
         self.topics[name] = rec
         self._by_id[cid] = rec
         return cid
 
     def set_qos(self, name: str, qos: Sequence[Mapping[str, Any]]) -> None:
-        """Update a topic's offered QoS for metadata.yaml (e.g. a publisher joined later)."""
-        self.topics[name].qos = [dict(q) for q in qos]
+        """Kept for compatibility: a topic's offered QoS is fixed at :meth:`add_topic`.
+
+        (Changing metadata.yaml alone made it disagree with the MCAP channel metadata,
+        and rosbags then dropped the topic's messages.)
+        """
+        del name, qos
 
     def write(self, channel_id: int, log_time: int, data: bytes,
               publish_time: int | None = None, sequence: int = 0) -> None:
         """Append one serialized message; times in ns (``publish_time`` defaults to log)."""
+        if self.failure is not None:
+            raise BagWriteError(self.failure)
         rec = self._by_id[channel_id]
-        try:
-            self._mcap.add_message(channel_id, log_time, data,
-                                   log_time if publish_time is None else publish_time,
-                                   sequence)
-        except OSError as exc:
-            msg = f'writing bag {str(self.path)!r} failed: {exc.strerror or exc}'
-            raise BagWriteError(msg) from exc
+        self._mcap.add_message(channel_id, log_time,
+                               log_time if publish_time is None else publish_time,
+                               sequence, data)
         rec.count += 1
-        if log_time < self._start:
-            self._start = log_time
-        if log_time > self._end:
-            self._end = log_time
-        if time.monotonic() - self._last_flush >= self.chunk_interval:
+        if (self._mcap.open_chunk_bytes >= self.chunk_size
+                or time.monotonic() - self._last_flush >= self.chunk_interval):
             self.flush()
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write an MCAP metadata record now (e.g. a recovered run config)."""
+        self._guard(self._mcap.add_metadata, name, dict(data))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes,
+                       log_time: int | None = None) -> None:
+        """Write an MCAP attachment now."""
+        now = time.time_ns()
+        self._guard(self._mcap.add_attachment, now if log_time is None else log_time, now,
+                    name, media_type, data)
 
     def flush_if_due(self) -> None:
         """Flush when ``chunk_interval`` has passed since the last flush (call from a timer)."""
@@ -327,8 +390,8 @@ class BagWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Close the open chunk, write it and flush the file to the OS."""
-        self._guard(self._mcap.flush)
+        """Close the open chunk and write it to the OS (fsync with ``fsync``)."""
+        self._guard(self._mcap.flush_chunk)
         if self.fsync:
             self._guard(os.fsync, self._file.fileno())
         self._last_flush = time.monotonic()
@@ -351,25 +414,43 @@ class BagWriter:
                 digest = hashlib.sha256(self.run_config.get(stem, '').encode()).hexdigest()
                 custom.setdefault(f'auv_dive.{stem}.sha256', digest)
         count = self.message_count
-        files = [(self.filename, self._start if count else 0, self._end, count)]
+        c = self._mcap.committed
+        start = min(c.start, self._mcap._chunk_start) if c.message_count else \
+            self._mcap._chunk_start
+        end = max(c.end, self._mcap._chunk_end)
+        if self.failure is not None or self._closed:
+            start, end = c.start, c.end
+        files = [(self.filename, start if count else 0, end if count else 0, count)]
         return build_metadata(self.path, files, list(self.topics.values()), custom,
                               self.compression)
 
     def close(self) -> None:
-        """Finish the MCAP (summary, footer) and write metadata.yaml; idempotent."""
+        """Finish the MCAP (summary, footer) and write metadata.yaml; idempotent.
+
+        Raises:
+            BagWriteError: the disk is full (or another write error): the bag was cut
+                back to its last complete chunk and finished (see the module doc).
+        """
         if self._closed:
+            if self.failure is not None:
+                raise BagWriteError(self.failure)
             return
-        self._closed = True
+        self._guard(self._mcap.flush_chunk)
         meta = self.metadata()
         serialized = yaml.safe_dump(meta['rosbag2_bagfile_information'], sort_keys=False)
         self._guard(self._mcap.add_metadata, 'rosbag2',
                     {'serialized_metadata': serialized, 'ROS_DISTRO': ROS_DISTRO})
         self._guard(self._mcap.finish)
-        self._guard(self._file.close)
+        if self.fsync:
+            self._guard(os.fsync, self._file.fileno())
+        self._closed = True
+        self._file.close()
         try:
             write_metadata_yaml(self.path, meta)
         except OSError as exc:
-            msg = f'writing {str(self.path / "metadata.yaml")!r} failed: {exc}'
+            msg = (f'writing {str(self.path / "metadata.yaml")!r} failed: '
+                   f'{exc.strerror or exc}; the MCAP file is complete')
+            self.failure = msg
             raise BagWriteError(msg) from exc
 
     def __enter__(self) -> BagWriter:
