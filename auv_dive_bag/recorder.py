@@ -2,11 +2,20 @@
 
 Subscriptions are raw (serialized CDR, never deserialized) with the publishers' offered
 reliability/durability (best effort if any publisher is best effort, transient local if
-all are) and a deep reader queue; offered QoS profiles go into the channel metadata and
-metadata.yaml. Log time = receive time: the DDS reception timestamp (system clock), or
-the node's clock with ``use_sim_time``; publish time = the DDS source timestamp. Chunks
-are written and flushed at least every ``max_chunk_interval`` s, which bounds the loss
-after a SIGKILL (``bag recover PATH`` rebuilds the bag). SIGINT/SIGTERM close the bag cleanly.
+all are) and a deep reader queue; the offered QoS profiles at a topic's first message go
+into its channel metadata and metadata.yaml (one list, fixed for the bag).
+
+Log time (``log_time`` parameter): ``sim`` = the ``/clock`` time of the message's period
+(see `auv_dive_bag.simtime`; a lockstep bag then plays 600 s for a 600 s run), ``receive``
+= the DDS reception timestamp (system clock), as rosbag2 records; ``auto`` (default) =
+``sim`` for a lockstep run (the embedded simulator parameters say ``lockstep: true``) or
+with ``use_sim_time``, else ``receive``. Publish time = the DDS source timestamp.
+
+Chunks are written at least every ``max_chunk_interval`` s, which bounds the loss after a
+SIGKILL (``bag recover PATH`` rebuilds the bag). SIGINT/SIGTERM close the bag cleanly. On
+a full disk or a file-size limit the bag is cut back to its last complete chunk and
+finished, metadata.yaml written, ERROR published on ``/diagnostics`` and the recorder
+exits 1 with a one-line message. A start that fails leaves no bag directory behind.
 """
 from __future__ import annotations
 
@@ -17,23 +26,57 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
 
+import signal
+
 import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import (IntegerRange, FloatingPointRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
+from auv_dive_ros import conversions as cv
 from auv_dive_ros.contract import ALL_TOPICS as RUN_TOPICS
 
-from .errors import BagError
-from .msgdefs import message_class, msgdef
+from .errors import BagError, BagWriteError
+from .msgdefs import message_class, msgdef, typestore
+from .simtime import STAMPED_FIRST_FIELDS, SimTimeline, cdr_stamp
 from .writer import BagWriter, qos_dict, run_config
 
 COMPRESSIONS = ('zstd', 'lz4', 'none')
+LOG_TIMES = ('auto', 'sim', 'receive')
+CLOCK_TOPIC = '/clock'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+
+def lockstep_from_config(config: dict[str, str]) -> bool:
+    """Tell whether embedded simulator parameters (a ROS params file) say lockstep: true."""
+    try:
+        doc = yaml.safe_load(config.get('simulator_params', '') or '')
+    except (yaml.YAMLError, RecursionError):
+        return False
+    if not isinstance(doc, dict):
+        return False
+    for section in doc.values():
+        params = section.get('ros__parameters') if isinstance(section, dict) else None
+        if isinstance(params, dict) and params.get('lockstep') is True:
+            return True
+    return False
+
+
+def stamped_type(msgtype: str) -> bool:
+    """Tell whether a type's first field is a Header or a Time (its CDR starts with a stamp)."""
+    try:
+        fields = typestore().fielddefs[msgtype][1]
+    except (KeyError, IndexError):
+        return False
+    return bool(fields) and fields[0][1][1] in STAMPED_FIRST_FIELDS
 
 
 def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
@@ -88,6 +131,10 @@ class Recorder(Node):
             'simulator and controller win the cores in a lockstep run; the deep queues '
             'absorb the lag',
             integer_range=[IntegerRange(from_value=0, to_value=19)]))
+        d('log_time', 'auto', _desc(
+            "'sim': the /clock time of each message's period (lockstep runs); 'receive': "
+            "the DDS reception time (free-running runs, as rosbag2); 'auto': sim for a "
+            'lockstep run or with use_sim_time, else receive'))
         d('discovery_period', 0.5, _desc(
             'graph polling period for untyped/all topics and QoS changes, s',
             floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
@@ -117,14 +164,13 @@ class Recorder(Node):
         config = run_config(files, values)
         attachments = {Path(p).name: ('application/yaml', config[k].encode())
                        for k, p in files.items() if p}
-        output = self.get_parameter('output').value or \
-            f'auv_dive_{datetime.now().strftime("%Y%m%d_%H%M%S")}'
-        self.writer = BagWriter(output, compression=self.get_parameter('compression').value,
-                                chunk_size=int(self.get_parameter('chunk_size').value),
-                                chunk_interval=float(
-                                    self.get_parameter('max_chunk_interval').value),
-                                run_config=config, attachments=attachments,
-                                fsync=bool(self.get_parameter('fsync').value))
+        mode = self.get_parameter('log_time').value
+        if mode not in LOG_TIMES:
+            msg = f'log_time must be one of {LOG_TIMES}, got {mode!r}'
+            raise BagError(msg)
+        if mode == 'auto':
+            mode = 'sim' if self._sim_time or lockstep_from_config(config) else 'receive'
+        self.log_time = mode
         self._subs: dict[str, tuple[Any, str, ReliabilityPolicy, DurabilityPolicy]] = {}
         self._channels: dict[str, int] = {}
         self._wanted: dict[str, str | None] = {}
@@ -135,20 +181,93 @@ class Recorder(Node):
                 continue
             topic = self.resolve_topic_name(name)
             self._wanted[topic] = msgtype.strip() or RUN_TOPICS.get(name.lstrip('/'))
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
         for topic, msgtype in self._wanted.items():
             if msgtype and topic not in self.exclude:
-                msgdef(msgtype)  # build the type store now, not at the first message
+                msgdef(msgtype)  # unknown type: fail now, before the bag directory exists
+                message_class(msgtype)
+        output = self.get_parameter('output').value or \
+            f'auv_dive_{datetime.now().strftime("%Y%m%d_%H%M%S")}'
+        self.writer = BagWriter(output, compression=self.get_parameter('compression').value,
+                                chunk_size=int(self.get_parameter('chunk_size').value),
+                                chunk_interval=float(
+                                    self.get_parameter('max_chunk_interval').value),
+                                run_config=config, attachments=attachments,
+                                fsync=bool(self.get_parameter('fsync').value))
+        try:
+            self._start()
+        except BaseException:
+            self.writer.discard()      # a failed start leaves nothing behind
+            raise
+
+    def _start(self) -> None:
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.failure: str | None = None
+        self._diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.clock_topic = CLOCK_TOPIC
+        self.timeline: SimTimeline | None = None
+        if self.log_time == 'sim':
+            self.timeline = SimTimeline(self._write_placed, hold=self.writer.chunk_interval)
+            if self.clock_topic not in self._wanted or self.clock_topic in self.exclude:
+                # the periods' clock is needed even when /clock itself is not recorded
+                self._clock_only = self.create_subscription(
+                    message_class('rosgraph_msgs/msg/Clock'), self.clock_topic,
+                    self._on_clock_only, QoSProfile(depth=self.queue_depth,
+                                                    reliability=ReliabilityPolicy.RELIABLE),
+                    raw=True)
+        for topic, msgtype in self._wanted.items():
+            if msgtype and topic not in self.exclude:
                 self._subscribe(topic, msgtype)
         self._discover()
         self.create_timer(float(self.get_parameter('discovery_period').value),
                           self._discover, clock=steady)
-        self.create_timer(min(0.1, self.writer.chunk_interval / 2), self.writer.flush_if_due,
+        self.create_timer(min(0.1, self.writer.chunk_interval / 2), self._on_flush_timer,
                           clock=steady)
         self.get_logger().info(
             f'recording {len(self._subs)} topic(s){" + all discovered" if self.all_topics else ""}'
             f' to {self.writer.path} ({self.writer.compression}, flush <= '
-            f'{self.writer.chunk_interval:g} s)')
+            f'{self.writer.chunk_interval:g} s, log time: {self.log_time})')
+
+    # -- health ---------------------------------------------------------------------------
+    def publish_status(self, level: int, message: str, sync: bool = True) -> None:
+        """Publish the recorder's state on /diagnostics (0 OK, 2 ERROR).
+
+        Only a failure is published (the recorder does not record its own messages).
+        """
+        t = self.get_clock().now().nanoseconds * 1e-9
+        values = {'bag': str(self.writer.path), 'messages': self.writer.message_count,
+                  'log_time': self.log_time}
+        st = cv.diagnostic_status(f'{self.get_name()}: bag', self.get_name(), level,
+                                  message, values)
+        try:
+            self._diag.publish(cv.diagnostic_array(t, [st]))
+            if sync:
+                self._diag.wait_for_all_acked(Duration(seconds=1.0))
+        except Exception:  # noqa: BLE001 - diagnostics must never stop the recorder
+            pass
+
+    def _fail(self, exc: BagWriteError) -> None:
+        """Report a write failure (the writer kept what it could) and stop spinning."""
+        if self.failure is None:
+            self.failure = str(exc)
+            self.publish_status(2, self.failure)
+        raise exc
+
+    def _on_flush_timer(self) -> None:
+        try:
+            if self.timeline is not None:
+                self.timeline.release()
+            self.writer.flush_if_due()
+        except BagWriteError as exc:
+            self._fail(exc)
+
+    def _write_placed(self, cid: int, log_ns: int, data: bytes, source_ns: int) -> None:
+        self.writer.write(cid, log_ns, data, source_ns)
+
+    def _on_clock_only(self, data: bytes, info: Any) -> None:
+        assert self.timeline is not None
+        stamp = cdr_stamp(data)
+        if stamp is not None:
+            self.timeline.add_clock(info['source_timestamp'], stamp)
 
     def _strings(self, name: str) -> list[str]:
         try:
@@ -185,7 +304,7 @@ class Recorder(Node):
         return qos, offered
 
     def _subscribe(self, topic: str, msgtype: str) -> None:
-        qos, offered = self._qos_for(topic)
+        qos, _ = self._qos_for(topic)
         old = self._subs.pop(topic, None)
         if old is not None:
             self.destroy_subscription(old[0])
@@ -194,38 +313,50 @@ class Recorder(Node):
                                        self._callback(topic, msgtype, holder), qos, raw=True)
         holder.append(sub)
         self._subs[topic] = (sub, msgtype, qos.reliability, qos.durability)
-        if topic in self.writer.topics and offered:
-            self.writer.set_qos(topic, offered)
 
     def _callback(self, topic: str, msgtype: str, holder: list[Any]
                   ) -> Callable[[bytes, Any], None]:
         writer = self.writer
         channels = self._channels
-        clock = self.get_clock()
-        sim = self._sim_time
         wall = time.time_ns
         msg_class = message_class(msgtype)
         drain = self.drain_limit
+        timeline = self.timeline
+        is_clock = topic == self.clock_topic
+        stamped = stamped_type(msgtype)
+
+        def take(cid: int, data: bytes, info: Any) -> None:
+            source = info['source_timestamp']
+            if timeline is None:
+                # receive time: the DDS reception stamp (no executor latency)
+                writer.write(cid, info['received_timestamp'] or wall(), data, source)
+                return
+            stamp = cdr_stamp(data) if stamped else None
+            if is_clock and stamp is not None:
+                timeline.add_clock(source, stamp)
+            timeline.add(cid, source, data, stamp)
 
         def on_message(data: bytes, info: Any) -> None:
-            cid = channels.get(topic)
-            if cid is None:
-                _, offered = self._qos_for(topic)
-                cid = channels[topic] = writer.add_topic(topic, msgtype, offered)
-            # receive time: the DDS reception stamp (no executor latency) unless sim time
-            stamp = clock.now().nanoseconds if sim else (info['received_timestamp'] or wall())
-            writer.write(cid, stamp, data, info['source_timestamp'])
-            # Drain what else is queued on this reader now: one executor cycle per burst
-            # instead of per message (the executor's per-message cost limits throughput).
-            handle = holder[0].handle
-            for _ in range(drain):
-                with handle:
-                    got = handle.take_message(msg_class, True)
-                if got is None:
-                    break
-                info = got[1]
-                stamp = clock.now().nanoseconds if sim else (info['received_timestamp'] or wall())
-                writer.write(cid, stamp, got[0], info['source_timestamp'])
+            try:
+                cid = channels.get(topic)
+                if cid is None:
+                    _, offered = self._qos_for(topic)
+                    cid = channels[topic] = writer.add_topic(topic, msgtype, offered)
+                take(cid, data, info)
+                # Drain what else is queued on this reader now: one executor cycle per
+                # burst instead of per message (the executor's per-message cost limits
+                # throughput).
+                handle = holder[0].handle
+                for _ in range(drain):
+                    with handle:
+                        got = handle.take_message(msg_class, True)
+                    if got is None:
+                        break
+                    take(cid, got[0], got[1])
+                if timeline is not None:
+                    timeline.release()
+            except BagWriteError as exc:
+                self._fail(exc)
         return on_message
 
     def _discover(self) -> None:
@@ -239,8 +370,6 @@ class Recorder(Node):
                 continue
             _, msgtype, reliability, durability = self._subs[topic]
             qos, offered = self._qos_for(topic)
-            if topic in self.writer.topics and offered:
-                self.writer.set_qos(topic, offered)
             if qos.reliability != reliability or (
                     qos.durability != durability and offered):
                 self.get_logger().info(f'{topic}: publishers offer {qos.reliability.name}/'
@@ -248,11 +377,31 @@ class Recorder(Node):
                 self._subscribe(topic, msgtype)
 
     def close(self) -> None:
-        """Close the bag (summary, footer, metadata.yaml) and log what it holds."""
-        self.writer.close()
+        """Close the bag (summary, footer, metadata.yaml) and log what it holds.
+
+        Raises:
+            BagWriteError: writing failed (the bag keeps its complete chunks).
+        """
+        note = ''
+        try:
+            if self.timeline is not None:
+                self.timeline.release(force=True)
+                if self.timeline.held:
+                    note = (f'; {self.timeline.held} message(s) not recorded: no /clock '
+                            f'was published (log_time: sim)')
+                if self.timeline.before_first_clock:
+                    note += (f'; {self.timeline.before_first_clock} message(s) published '
+                             'before the first /clock logged at its time')
+            self.writer.close()
+        except BagWriteError as exc:
+            if self.failure is None:
+                self.failure = str(exc)
+                self.publish_status(2, self.failure)
+            raise
         counts = ', '.join(f'{t.name}: {t.count}' for t in self.writer.topics.values())
         print(f'[auv_dive_recorder] bag {self.writer.path} closed: '
-              f'{self.writer.message_count} messages ({counts})', file=sys.stderr, flush=True)
+              f'{self.writer.message_count} messages ({counts}){note}', file=sys.stderr,
+              flush=True)
 
 
 def lower_priority(nice: int) -> int:
@@ -280,7 +429,11 @@ def lower_priority(nice: int) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM; return 0, or 2 on a start-up error."""
+    """Run the recorder until SIGINT/SIGTERM; return 0, 2 on a start-up error, 1 on a
+    write error (disk full, file-size limit: the bag keeps what was complete)."""
+    if hasattr(signal, 'SIGXFSZ'):
+        # past RLIMIT_FSIZE a write fails with EFBIG instead of killing the process
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     rclpy.init(args=args)
     try:
         node = Recorder()
@@ -294,15 +447,23 @@ def main(args: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     lower_priority(int(node.get_parameter('nice').value))
+    code = 0
     try:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except BagWriteError:
+        code = 1
     finally:
-        node.close()
+        try:
+            node.close()
+        except BagWriteError:
+            code = 1
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    if code:
+        print(f'[auv_dive_recorder] error: {node.failure}', file=sys.stderr, flush=True)
+    return code
 
 
 if __name__ == '__main__':
