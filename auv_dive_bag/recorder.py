@@ -290,7 +290,9 @@ class Recorder(Node):
 
     # -- subscriptions ------------------------------------------------------------------
     def _qos_for(self, topic: str) -> tuple[QoSProfile, list[dict[str, Any]]]:
-        infos = self.get_publishers_info_by_topic(topic)
+        me = (self.get_name(), self.get_namespace())
+        infos = [i for i in self.get_publishers_info_by_topic(topic)
+                 if (i.node_name, i.node_namespace) != me]    # not our own /diagnostics
         offered = [qos_to_dict(i.qos_profile) for i in infos]
         reliability = ReliabilityPolicy.RELIABLE
         if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):

@@ -76,6 +76,13 @@ def main() -> None:
     ap.add_argument('--depth', type=int, default=10)
     ap.add_argument('--wait', type=float, default=10.0, help='max wait for a subscriber, s')
     ap.add_argument('--tail', type=float, default=0.0, help='sleep after publishing, s')
+    ap.add_argument('--lockstep', type=float, default=0.0, metavar='DT',
+                    help='act like the lockstep simulator + controller: period k has sim '
+                         'time k*DT; odom (stamped k*DT) goes out before clock k, the '
+                         'rest after it, every stamp is sim time')
+    ap.add_argument('--barrier', default='', help='directory: start publishing only when '
+                                                  '--peers publishers have joined it')
+    ap.add_argument('--peers', type=int, default=1)
     args = ap.parse_args()
     rclpy.init()
     node = rclpy.create_node('test_publisher')
@@ -89,7 +96,20 @@ def main() -> None:
                                               for p in pubs.values()):
         time.sleep(0.02)
     time.sleep(0.3)  # let reliable matching finish on both sides
+    if args.barrier:
+        import os
+        from pathlib import Path
+        Path(args.barrier, str(os.getpid())).touch()
+        while len(os.listdir(args.barrier)) < args.peers:
+            time.sleep(0.02)
+        time.sleep(1.0)  # every peer discovered by the recorder before the first sample
     dt = 1.0 / args.rate
+    sim_dt = args.lockstep
+    order = names
+    if sim_dt:
+        # the simulator's order: state of t_k, then clock t_k, then the controller's output
+        order = [t for t in names if t == 'odom'] + [t for t in names if t == 'clock'] + [
+            t for t in names if t not in ('odom', 'clock')]
     sent: dict[str, list[list[int]]] = {t: [] for t in names}
     n = int(round(args.duration * args.rate))
     t0 = time.monotonic()
@@ -97,10 +117,11 @@ def main() -> None:
         wait = t0 + k * dt - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        for t in names:
+        for t in order:
             now = time.time_ns()
-            pubs[t].publish(make(t, k, now, dt))
-            sent[t].append([k, now])
+            stamp_ns = int(round(k * sim_dt * 1e9)) if sim_dt else now
+            pubs[t].publish(make(t, k, stamp_ns, sim_dt or dt))
+            sent[t].append([k, stamp_ns])
     time.sleep(args.tail)
     with open(args.out, 'w', encoding='utf8') as f:
         json.dump({'sent': sent, 'elapsed': time.monotonic() - t0}, f)
