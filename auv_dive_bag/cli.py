@@ -2,7 +2,7 @@
 
 Examples::
 
-    bag info out/run1
+    bag info out/run1 [--check]          # --check: every CRC, damaged byte ranges
     bag recover out/run1                 # after a SIGKILL: rebuild metadata.yaml + MCAP
     bag replay-controller out/run1       # offline controller vs recorded commands
     bag report out/run1 [out/run2 ...] --out out/report
@@ -10,8 +10,10 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
+import zlib
 
 from .errors import BagError
 
@@ -38,6 +40,40 @@ def _info(args: argparse.Namespace) -> int:
         for key in ('package_version', 'git_describe', 'scenario'):
             if config.get(key):
                 print(f'  {key}: {config[key]}')
+    if args.check:
+        return _check(bag)
+    return 0
+
+
+def _check(bag: object) -> int:
+    """Read every record, verify chunk and summary CRCs; 0 intact, 1 damaged."""
+    from .reader import MAGIC, ScanResult, iter_records
+
+    path = bag.mcap_path      # type: ignore[attr-defined]
+    res = ScanResult(offsets=list(bag.scan.offsets))    # type: ignore[attr-defined]
+    n = sum(1 for rec in iter_records(path, res) if type(rec).__name__ == 'Message')
+    problems = [f'bytes {a}-{b}: {why}' for a, b, why in res.damaged]
+    if res.data_end and not problems:
+        size = path.stat().st_size
+        with open(path, 'rb') as f:
+            f.seek(size - 8 - 29)
+            tail = f.read(29 + 8)
+            if len(tail) == 37 and tail[-8:] == MAGIC and tail[0] == 0x02:
+                start = int.from_bytes(tail[9:17], 'little')
+                crc = int.from_bytes(tail[25:29], 'little')
+                if start and crc:
+                    f.seek(start)
+                    body = f.read(size - 8 - 29 - start) + tail[:25]
+                    if zlib.crc32(body) != crc:
+                        problems.append(f'bytes {start}-{size}: summary CRC mismatch')
+    if not res.data_end and not problems:
+        problems.append(f'{res.problem}')
+    if problems:
+        print(f'check:      DAMAGED, {n} messages readable')
+        for p in problems:
+            print(f'  {p}')
+        return 1
+    print(f'check:      OK, {n} messages, every chunk CRC and the summary CRC verified')
     return 0
 
 
@@ -76,6 +112,9 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest='command', required=True)
     p = sub.add_parser('info', help='topics, counts, QoS, run config of a bag')
     p.add_argument('bag')
+    p.add_argument('--check', action='store_true',
+                   help='read every record, verify CRCs, list damaged byte ranges '
+                        '(exit 1 when damaged)')
     p.set_defaults(func=_info)
     p = sub.add_parser('recover', help='rebuild an unfinished bag (after SIGKILL)')
     p.add_argument('bag')
@@ -109,6 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     except BagError as exc:
         print(f'bag {args.command}: error: {exc}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # `bag info | head`: the reader left; no traceback, and none at exit either
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == '__main__':

@@ -9,6 +9,7 @@ Scanning never seeks past the end and never waits for data, so it cannot hang.
 from __future__ import annotations
 
 import os
+import re
 import struct
 import warnings
 import zlib
@@ -72,6 +73,10 @@ class ScanResult:
     finished: bool = False
     good_offset: int = 0        # bytes up to the last complete record of the data section
     problem: str | None = None  # why scanning stopped early (None: complete file)
+    #: damaged byte ranges skipped (start, end, reason); end = where reading resumed
+    damaged: list[tuple[int, int, str]] = field(default_factory=list)
+    #: record offsets known from the summary (chunks, metadata, attachments, DataEnd)
+    offsets: list[int] = field(default_factory=list)
 
 
 def _parse(opcode: int, body: bytes) -> Any:
@@ -127,16 +132,83 @@ def _decompress(chunk: Chunk) -> bytes:
     return lz4.frame.decompress(chunk.data)
 
 
-def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
+# A record head whose opcode may start the data section after damage, with a length
+# below 2**40 (the top three length bytes zero); zero-width, so candidates may overlap.
+_CANDIDATE = re.compile(rb'(?=[\x06\x09\x0c\x0f][\x00-\xff]{5}\x00\x00\x00)')
+_RESYNC_OPCODES = (Opcode.CHUNK, Opcode.ATTACHMENT, Opcode.METADATA, Opcode.DATA_END)
+_SCAN_BLOCK = 4 * 1024 * 1024
+
+
+def _read_record(f: Any, offset: int, size: int) -> tuple[int, Any, list[Any] | None]:
+    """Parse the record at ``offset``: (length, record, chunk records or None).
+
+    Raises:
+        ValueError: cut off, corrupt, or a chunk whose CRC does not match.
+    """
+    f.seek(offset)
+    head = f.read(9)
+    if len(head) < 9:
+        msg = f'file ends at byte {size} inside a record head'
+        raise EOFError(msg)
+    opcode, length = _RECORD_HEAD.unpack(head)
+    if length > size - offset - 9:
+        msg = (f'record (opcode 0x{opcode:02x}, {length} bytes) at byte {offset} is cut '
+               f'off: file ends at byte {size}')
+        raise EOFError(msg)
+    body = f.read(length)
+    record = _parse(opcode, body)
+    inner = _chunk_records(record) if isinstance(record, Chunk) else None
+    if isinstance(record, DataEnd) and length != 4:
+        msg = 'DataEnd record of the wrong length'
+        raise ValueError(msg)
+    return length, record, inner
+
+
+def _resync(f: Any, size: int, start: int, known: list[int]) -> int | None:
+    """Offset of the next intact record at or after ``start`` (None: none left).
+
+    With the summary's record offsets (``known``) the next one that parses is taken;
+    without, the file is scanned for a chunk (CRC-checked), attachment, metadata or
+    DataEnd record that parses completely.
+    """
+    def valid(p: int) -> bool:
+        try:
+            _, rec, _ = _read_record(f, p, size)
+        except Exception:  # noqa: BLE001 - any failure: not a record start
+            return False
+        return isinstance(rec, (Chunk, Attachment, Metadata, DataEnd))
+
+    if known:
+        return next((p for p in known if p >= start and valid(p)), None)
+    pos = start
+    while pos < size:
+        f.seek(pos)
+        block = f.read(_SCAN_BLOCK + 8)
+        for m in _CANDIDATE.finditer(block):
+            p = pos + m.start()
+            if p >= pos + _SCAN_BLOCK:
+                break
+            if block[m.start()] in _RESYNC_OPCODES and valid(p):
+                return p
+        pos += _SCAN_BLOCK
+    return None
+
+
+def iter_records(path: Path, result: ScanResult, resync: bool = True) -> Iterator[Any]:
     """Yield the data-section records of an MCAP file (chunks expanded) in file order.
 
-    Stops at DataEnd or at the first incomplete/corrupt record; ``result`` receives the
-    offset of the last good record and the reason (``problem``).
+    A corrupt record (bad CRC, garbage, a length past the end) is skipped: reading goes
+    on at the next intact record, found through ``result.offsets`` (the summary's
+    indexes) or by scanning, and the skipped range goes to ``result.damaged``. Reading
+    stops at DataEnd or where nothing intact follows (a truncated file); ``result``
+    receives the offset of the last good record and, if it stopped early, why
+    (``problem``). With ``resync=False`` it stops at the first corrupt record.
 
     Raises:
         BagReadError: the file is not MCAP or is cut inside its magic/header.
     """
     size = path.stat().st_size
+    known = sorted(result.offsets)
     with open(path, 'rb') as f:
         magic = f.read(8)
         if len(magic) < 8 or magic != MAGIC[:len(magic)] or size < 8:
@@ -147,31 +219,35 @@ def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
         offset = 8
         first = True
         while True:
-            head = f.read(9)
-            if len(head) < 9:
-                result.problem = (f'file ends at byte {size} before the end of the data '
-                                  f'section (unfinished or truncated bag)')
-                break
-            opcode, length = _RECORD_HEAD.unpack(head)
-            if length > size - offset - 9:
-                result.problem = (f'record (opcode 0x{opcode:02x}, {length} bytes) at byte '
-                                  f'{offset} is cut off: file ends at byte {size}')
-                break
-            body = f.read(length)
             try:
-                record = _parse(opcode, body)
-                if isinstance(record, Chunk):
-                    inner = _chunk_records(record)
-            except Exception as exc:  # corrupt record: keep the prefix
-                result.problem = f'corrupt record (opcode 0x{opcode:02x}) at byte {offset}: {exc}'
-                break
+                length, record, inner = _read_record(f, offset, size)
+            except Exception as exc:  # noqa: BLE001 - corrupt or cut record
+                if first:
+                    msg = f'{str(path)!r}: truncated inside the MCAP header ({size} bytes)'
+                    raise BagReadError(msg) from exc
+                cut = isinstance(exc, EOFError)
+                reason = str(exc) if cut else \
+                    f'corrupt record at byte {offset}: {exc}'
+                nxt = _resync(f, size, offset + 1, known) if resync else None
+                if nxt is None:
+                    result.problem = reason if cut or not resync else \
+                        f'{reason}; nothing intact after it'
+                    if cut and offset >= size - 9 and not result.damaged:
+                        result.problem = (f'file ends at byte {size} before the end of '
+                                          f'the data section (unfinished or truncated bag)')
+                    if offset < size:
+                        result.damaged.append((offset, size, reason))
+                    break
+                result.damaged.append((offset, nxt, reason))
+                offset = nxt
+                continue
             if first:
                 if not isinstance(record, Header):
                     msg = f'{str(path)!r}: first record is not an MCAP header'
                     raise BagReadError(msg)
                 first = False
             offset += 9 + length
-            if isinstance(record, Chunk):
+            if inner is not None:
                 yield from inner
             elif isinstance(record, DataEnd):
                 result.good_offset = offset
@@ -180,15 +256,17 @@ def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
             elif record is not None:
                 yield record
             result.good_offset = offset
-        if first:
-            msg = f'{str(path)!r}: truncated inside the MCAP header ({size} bytes)'
-            raise BagReadError(msg)
         if result.data_end:
             f.seek(max(0, size - 8))
             tail = f.read(8)
             result.finished = tail == MAGIC and size >= 8 + 37
             if not result.finished:
                 result.problem = f'summary/footer is incomplete (file ends at byte {size})'
+        skipped = [(a, b) for a, b, _ in result.damaged if b < size]
+        if skipped:
+            where = 'damaged, skipped ' + ', '.join(f'bytes {a}-{b}' for a, b in skipped)
+            result.problem = where if result.problem is None else \
+                f'{where}; {result.problem}'
 
 
 def summary_scan(path: Path) -> ScanResult | None:
@@ -212,6 +290,13 @@ def summary_scan(path: Path) -> ScanResult | None:
                              counts=dict(summary.statistics.channel_message_counts),
                              header=reader.get_header(), data_end=True, finished=True)
             res.metadata = list(reader.iter_metadata())
+            res.offsets = sorted(
+                [c.chunk_start_offset for c in summary.chunk_indexes]
+                + [m.offset for m in summary.metadata_indexes]
+                + [a.offset for a in summary.attachment_indexes])
+            footer = _footer(f, size)
+            if footer is not None and footer.summary_start > 13:
+                res.offsets.append(footer.summary_start - 13)     # the DataEnd record
             if res.counts:
                 res.start = summary.statistics.message_start_time
                 res.end = summary.statistics.message_end_time
@@ -219,6 +304,15 @@ def summary_scan(path: Path) -> ScanResult | None:
             return res
     except Exception:  # any inconsistency: fall back to the sequential scan
         return None
+
+
+def _footer(f: Any, size: int) -> Footer | None:
+    f.seek(size - 8 - 29)
+    raw = f.read(29)
+    if len(raw) != 29 or raw[0] != Opcode.FOOTER:
+        return None
+    rec = _parse(Opcode.FOOTER, raw[9:])
+    return rec if isinstance(rec, Footer) else None
 
 
 def scan(path: Path) -> ScanResult:
@@ -466,8 +560,11 @@ class Bag:
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
         """Yield the readable messages in file (= recording) order, optionally filtered."""
         wanted = None if topics is None else {self.resolve(t) or t for t in topics}
-        channels: dict[int, tuple[str, str]] = {}
-        result = ScanResult()
+        channels: dict[int, tuple[str, str]] = {
+            cid: (ch.topic, self.scan.schemas[ch.schema_id].name
+                  if ch.schema_id in self.scan.schemas else '')
+            for cid, ch in self.scan.channels.items()}
+        result = ScanResult(offsets=list(self.scan.offsets))
         for rec in iter_records(self.mcap_path, result):
             if isinstance(rec, Channel):
                 schema = self.scan.schemas.get(rec.schema_id)

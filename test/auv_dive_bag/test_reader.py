@@ -96,22 +96,31 @@ def test_truncated_bag_gives_readable_prefix(small_bag: Path, tmp_path: Path,
         open_bag(cut, strict=True)
 
 
-def test_corrupt_chunk_stops_at_the_last_good_record(small_bag: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize('summary', [True, False])
+def test_corrupt_chunk_is_skipped_rest_is_read(small_bag: Path, tmp_path: Path,
+                                               summary: bool) -> None:
+    """A damaged chunk costs only its own messages (found again via the index or a scan)."""
     mcap = small_bag / 'small_0.mcap'
     chunks = _chunk_offsets(mcap)
     data = bytearray(mcap.read_bytes())
     mid = (chunks[2][0] + chunks[2][1]) // 2
     data[mid:mid + 16] = b'\xff' * 16
+    if not summary:
+        data = data[:chunks[-1][1] + 40]     # the summary and footer are gone too
     (tmp_path / 'bad').mkdir()
     (tmp_path / 'bad' / 'small_0.mcap').write_bytes(bytes(data))
     res = full_scan(tmp_path / 'bad' / 'small_0.mcap')
-    assert res.problem is not None and 'corrupt record' in res.problem
-    assert res.good_offset == chunks[2][0]  # everything before the bad chunk is kept
-    # the summary is intact, so the damage shows while reading: warned, prefix returned
-    bag = open_bag(tmp_path / 'bad')
-    with pytest.warns(UserWarning, match='damaged'):
+    assert [(a, b) for a, b, _ in res.damaged][:1] == [(chunks[2][0], chunks[3][0])]
+    assert 'CRC mismatch' in res.damaged[0][2]
+    lost = _odom_count_before(small_bag, chunks[3][0]) - _odom_count_before(
+        small_bag, chunks[2][0])
+    assert 0 < lost < 200 and res.counts[1] == 200 - lost
+    # reading: warned, every message of the intact chunks, in order
+    with pytest.warns(UserWarning, match='damaged'):   # at open (no summary) or read
+        bag = open_bag(tmp_path / 'bad')
         xs = [m.pose.pose.position.x for _, m in bag.decoded(['odom'])]
-    assert 0 < len(xs) < 200 and xs == [float(k) for k in range(len(xs))]
+    first = _odom_count_before(small_bag, chunks[2][0])
+    assert xs == [float(k) for k in range(200) if not first <= k < first + lost]
     assert bag.truncated
 
 
