@@ -113,6 +113,79 @@ def bench_offline(tmp: Path, sim_seconds: float) -> None:
     print(f'plots: {time.perf_counter() - t0:.2f} s')
 
 
+def bench_recover(tmp: Path, n_periods: int = 40000) -> None:
+    """Recover a 240k-message lockstep-like bag with one corrupt chunk (target < 10 s)."""
+    import shutil
+
+    from mcap.reader import make_reader
+
+    from auv_dive_bag.headless import record_headless
+    from auv_dive_bag.recover import recover
+
+    src = tmp / 'big'
+    cfg = REPO / 'config'
+    # 6 topics per period (headless bag): 40,000 periods ~ 240k messages
+    record_headless(src, cfg / 'controller_robust.yaml', cfg / 'scenario_paper.yaml',
+                    duration=n_periods * 0.02)
+    mcap = next(src.glob('*.mcap'))
+    with open(mcap, 'rb') as f:
+        summary = make_reader(f).get_summary()
+        chunks = summary.chunk_indexes
+        total = summary.statistics.message_count
+    for keep_summary in (True, False):
+        bad = tmp / f'bad_{keep_summary}'
+        shutil.copytree(src, bad)
+        path = next(bad.glob('*.mcap'))
+        data = bytearray(path.read_bytes())
+        c = chunks[len(chunks) // 2]
+        mid = c.chunk_start_offset + c.chunk_length // 2
+        data[mid:mid + 64] = bytes(64)
+        if not keep_summary:
+            data = data[:chunks[-1].chunk_start_offset + chunks[-1].chunk_length]
+            (bad / 'metadata.yaml').unlink()
+        path.write_bytes(bytes(data))
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            res = recover(bad, output=tmp / f'fixed_{keep_summary}')
+        wall = time.perf_counter() - t0
+        print(f'recover ({"summary" if keep_summary else "no summary, scan"}): '
+              f'{res.messages}/{total} messages kept, {len(res.damaged)} damaged range(s), '
+              f'{wall:.2f} s (target < 10 s)')
+
+
+def bench_rss(tmp: Path, env: dict[str, str], seconds: float, rate: float) -> None:
+    """Recorder RSS over a long recording at ``rate`` Odometry msg/s (slope, kB/s)."""
+    import psutil
+
+    bag = tmp / 'rss'
+    rec = subprocess.Popen([sys.executable, '-m', 'auv_dive_bag.recorder', '--ros-args',
+                            '-p', f'output:={bag}', '-p', "topics:=['odom']"], env=env,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out = tmp / 'rss_sent.txt'
+    pub = subprocess.Popen([sys.executable, __file__, '--publish', str(rate), str(seconds),
+                            str(out)], env=env)
+    samples = []
+    t0 = time.monotonic()
+    proc = psutil.Process(rec.pid)
+    while pub.poll() is None:
+        time.sleep(5.0)
+        try:
+            samples.append((time.monotonic() - t0, proc.memory_info().rss))
+        except psutil.NoSuchProcess:
+            break
+    rec.send_signal(signal.SIGINT)
+    rec.wait(60)
+    pts = [(t, r) for t, r in samples if t > 20.0]     # after start-up and discovery
+    if len(pts) >= 3:
+        import numpy as np
+        t, r = np.array(pts, dtype=float).T
+        slope = np.polyfit(t, r, 1)[0]
+        print(f'recorder RSS: {r[0] / 1e6:.1f} -> {r[-1] / 1e6:.1f} MB over '
+              f'{t[-1] - t[0]:.0f} s at {rate:.0f} msg/s; slope {slope / 1e3:.2f} kB/s '
+              f'({slope * 3600 / 1e6:.1f} MB/h)')
+
+
 def main() -> None:
     """Run the benchmark and print its figures."""
     ap = argparse.ArgumentParser()
@@ -120,6 +193,10 @@ def main() -> None:
     ap.add_argument('--rates', default='5000,10000,15000,20000')
     ap.add_argument('--seconds', type=float, default=3.0)
     ap.add_argument('--sim-seconds', type=float, default=120.0)
+    ap.add_argument('--only', default='recorder,offline,recover,rss',
+                    help='comma-separated parts to run')
+    ap.add_argument('--rss-seconds', type=float, default=300.0)
+    ap.add_argument('--rss-rate', type=float, default=500.0)
     args = ap.parse_args()
     if args.publish:
         publish(float(args.publish[0]), float(args.publish[1]), args.publish[2])
@@ -130,18 +207,25 @@ def main() -> None:
     env['PYTHONPATH'] = os.pathsep.join([str(REPO)] + [
         p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
     best = 0.0
+    parts = set(args.only.split(','))
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        for rate in (float(r) for r in args.rates.split(',')):
+        if 'recover' in parts:
+            bench_recover(tmp)
+        if 'rss' in parts:
+            bench_rss(tmp, env, args.rss_seconds, args.rss_rate)
+        for rate in (float(r) for r in args.rates.split(',') if 'recorder' in parts):
             sent, got, achieved, ordered = bench_rate(rate, args.seconds, tmp, env)
             lost = sent - got
             print(f'recorder: target {rate:>7.0f} msg/s, published {achieved:>7.0f} msg/s, '
                   f'{sent} sent, {got} recorded, lost {lost}, in order: {ordered}')
             if lost == 0 and ordered:
                 best = max(best, achieved)
-        print(f'recorder throughput with zero loss: {best:.0f} msg/s (Odometry, target '
-              f'>= 10000)')
-        bench_offline(tmp, args.sim_seconds)
+        if 'recorder' in parts:
+            print(f'recorder throughput with zero loss: {best:.0f} msg/s (Odometry, target '
+                  f'>= 20000)')
+        if 'offline' in parts:
+            bench_offline(tmp, args.sim_seconds)
 
 
 if __name__ == '__main__':
