@@ -84,7 +84,7 @@ class McapFile:
         self._chunk_start = 2**63 - 1
         self._chunk_end = 0
         self._chunk_msgs = 0
-        self._index: dict[int, array] = {}
+        self._index: dict[int, array[int]] = {}
         self._pending_defs: list[bytes] = []   # schema/channel records for the next chunk
         self._chunk_indexes = bytearray()       # serialized ChunkIndex records
         self._metadata_indexes: list[MetadataIndex] = []
@@ -319,7 +319,7 @@ def _chunk_index(start: int, end: int, offset: int, length: int, offsets: dict[i
                       uncompressed_size=uncompressed)
 
 
-def _swapped(idx: array) -> bytes:
+def _swapped(idx: array[int]) -> bytes:
     copy = array('Q', idx)
     copy.byteswap()
     return copy.tobytes()

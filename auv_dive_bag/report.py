@@ -189,7 +189,8 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
             z_d_dot = ref.z_d_dot if ref is not None else nan
         tau = cmds.get(ns)
         if tau is None:
-            j = _nearest(cmd_keys, ns, limit)
+            # lockstep: the command carries the state's stamp exactly; else nearest
+            j = None if sim.get('lockstep') is True else _nearest(cmd_keys, ns, limit)
             if j is None:
                 # No command recorded for this state: not a control period the bag
                 # describes (bag cut before the command, recording started late, a

@@ -47,7 +47,7 @@ def cdr_stamp(data: bytes | memoryview) -> int | None:
     sec, nsec = fmt.unpack_from(data, 4)
     if nsec >= 1_000_000_000:
         return None
-    return sec * 1_000_000_000 + nsec
+    return int(sec) * 1_000_000_000 + int(nsec)
 
 
 class Held(NamedTuple):

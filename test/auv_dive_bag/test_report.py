@@ -142,3 +142,45 @@ def test_report_of_realtime_bag_is_complete(node_realtime_bag: Path) -> None:  #
 def test_report_names_missing_topics(small_bag: Path) -> None:
     with pytest.raises(MissingTopicsError, match='cmd/pitch_torque'):
         run_log_from_bag(small_bag)
+
+
+def test_truncated_bag_ends_at_last_complete_period(lockstep_bag: Path,  # noqa: F811
+                                                    tmp_path: Path) -> None:
+    """A cut bag: metrics up to the last state with a command, never 'diverged: yes'."""
+    import warnings
+
+    from auv_dive_bag.recover import recover
+    mcap = next(lockstep_bag.glob('*.mcap'))
+    (tmp_path / 'cut').mkdir()
+    data = mcap.read_bytes()
+    (tmp_path / 'cut' / 'cut_0.mcap').write_bytes(data[:len(data) * 2 // 3])
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        recover(tmp_path / 'cut', output=tmp_path / 'fixed')
+        for bag in (tmp_path / 'cut', tmp_path / 'fixed'):
+            table, _ = report([bag], transient=2.0)
+            row = next(line for line in table.splitlines() if line.startswith('diverged'))
+            assert row.split()[-1] == 'no', table
+            log = run_log_from_bag(bag)
+            assert np.all(np.isfinite(log['tau_cmd']))
+            assert 0 < len(log) < 1000
+
+
+def test_missing_first_commands_is_not_divergence(lockstep_bag: Path,  # noqa: F811
+                                                  tmp_path: Path) -> None:
+    """States before the first recorded command are left out (recording started late)."""
+    from auv_dive_bag.reader import open_bag
+    from auv_dive_bag.writer import BagWriter
+    src = open_bag(lockstep_bag)
+    with BagWriter(tmp_path / 'late', run_config=src.run_config) as w:
+        ids = {t: w.add_topic(t, i.msgtype, i.qos, definition=i.definition, rihs01=i.rihs01)
+               for t, i in src.topics.items()}
+        for raw in src.messages():
+            if raw.topic in ('/cmd/pitch_torque', '/controller/internals') and \
+                    raw.log_time < 5_000_000_000:
+                continue          # the first 5 s of commands were not recorded
+            w.write(ids[raw.topic], raw.log_time, raw.data, raw.publish_time)
+    table, _ = report([tmp_path / 'late'], transient=8.0)
+    row = next(line for line in table.splitlines() if line.startswith('diverged'))
+    assert row.split()[-1] == 'no', table
+    assert 'first recorded command at t = 5.000 s' in table
