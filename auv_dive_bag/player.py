@@ -1,26 +1,48 @@
-"""Player node ``auv_dive_player``: publish a bag's messages with their original timing.
+"""Player node ``auv_dive_player``: publish a bag's messages with their recorded timing.
 
 Messages are published raw (the recorded CDR bytes) in recording order; message i goes
-out at wall time ``start + (log_time_i - log_time_0) / rate``. ``/clock`` follows the
-bag: with ``clock: auto`` a recorded clock topic is replayed as it is (the simulator's sim
-time), otherwise the player publishes the bag's log time on ``/clock`` at ``clock_rate``
-Hz and before every message, so nodes with ``use_sim_time`` follow the playback.
-Publishers use the recorded offered QoS (reliability, durability) of each topic.
+out at wall time ``start + (log_time_i - log_time_0) / rate``. Log time is the recorded
+time: sim time for a lockstep bag (see `auv_dive_bag.simtime`), so a 600 s run plays
+600 s at rate 1. ``/clock`` follows the bag: with ``clock: auto`` a recorded clock topic
+is replayed as it is (the simulator's sim time), otherwise the player publishes the
+bag's log time on ``/clock`` at ``clock_rate`` Hz and before every message, so nodes with
+``use_sim_time`` follow the playback. Publishers use the recorded offered QoS
+(reliability, durability) of each topic.
+
+What was published is reported per topic at the end (log lines, and ``report_file`` as
+JSON): counts, the matched subscribers and their QoS, whether every reliable subscriber
+acknowledged every message, and a warning where a topic's bursts exceed a subscriber's
+history depth (a keep-last reader then drops the oldest samples it has not taken yet;
+DDS does not tell the publisher). With ``wait_for_ack`` the player waits for the
+acknowledgements of reliable subscribers (before it would sleep, and after
+``ack_batch`` messages on a topic) instead of running ahead of them: playback is then
+as fast as the subscribers acknowledge, at most ``rate``. An acknowledgement says that
+the message reached the subscriber's queue, not that its callback took it: a keep-last
+subscriber slower than the acknowledgement round trip can still overwrite its oldest
+messages (the report says when bursts exceed a subscriber's depth).
 """
 from __future__ import annotations
 
+import json
+import os
 import sys
+import tempfile
 import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -29,6 +51,24 @@ from .msgdefs import message_class
 from .reader import Bag, open_bag
 
 CLOCK_MODES = ('auto', 'player', 'bag', 'off')
+#: window over which a topic's burst is counted, s (compared with subscriber depths)
+BURST_WINDOW = 0.1
+#: history depth assumed for a subscriber whose depth is unknown (DDS discovery does not
+#: carry it): rclpy's default
+DEFAULT_SUBSCRIBER_DEPTH = 10
+#: Fast DDS profile of the player's writers: a heartbeat (which reliable readers answer
+#: with an acknowledgement) every 5 ms instead of every 3 s, so acknowledgements come
+#: within ~10 ms, not 3 s; a writer with nothing unacknowledged sends none.
+HEARTBEAT_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="auv_dive_player_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
 def _desc(text: str, **kw: Any) -> ParameterDescriptor:
@@ -59,8 +99,110 @@ def parse_remaps(entries: list[str]) -> dict[str, str]:
     return out
 
 
+def use_fast_heartbeat(tmpdir: str) -> Path | None:
+    """Give this process's Fast DDS writers a 5 ms heartbeat (call before rclpy.init).
+
+    Nothing is changed when the user set a Fast DDS profiles file or another RMW.
+    Returns the profile written (remove it after the node exists), or None.
+    """
+    if any(os.environ.get(v) for v in PROFILE_VARS):
+        return None
+    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return None
+    path = Path(tmpdir) / 'auv_dive_player_fastdds.xml'
+    path.write_text(HEARTBEAT_PROFILE, encoding='utf8')
+    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+    return path
+
+
+@dataclass
+class Subscriber:
+    """A subscription matched with one of the player's publishers."""
+
+    node: str
+    reliability: str
+    depth: int | None       # None: not known (DDS discovery does not carry it)
+
+
+@dataclass
+class TopicStats:
+    """What the player did on one topic."""
+
+    out: str
+    reliable: bool
+    published: int = 0
+    #: published messages no reliable subscriber failed to acknowledge within ack_timeout
+    unacknowledged: int = 0
+    #: every reliable subscriber acknowledged everything at the end (None: no reliable one)
+    acknowledged: bool | None = None
+    peak_burst: int = 0          # most messages published within BURST_WINDOW s
+    subscribers: dict[tuple[str, str, int | None], Subscriber] = field(
+        default_factory=dict)
+    pending: int = 0             # published since the last complete acknowledgement
+    recent: deque[float] = field(default_factory=deque)
+
+    def note_publish(self, now: float) -> None:
+        """Count one message published at monotonic time ``now``."""
+        self.published += 1
+        self.pending += 1
+        recent = self.recent
+        recent.append(now)
+        while recent[0] < now - BURST_WINDOW:
+            recent.popleft()
+        if len(recent) > self.peak_burst:
+            self.peak_burst = len(recent)
+
+    @property
+    def min_depth(self) -> int | None:
+        """Smallest history depth of a matched subscriber (unknown: the rclpy default).
+
+        None when no subscriber matched.
+        """
+        depths = [s.depth or DEFAULT_SUBSCRIBER_DEPTH for s in self.subscribers.values()]
+        return min(depths) if depths else None
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON form for the report file."""
+        return {'topic': self.out, 'published': self.published,
+                'reliable': self.reliable, 'unacknowledged': self.unacknowledged,
+                'acknowledged': self.acknowledged, 'peak_burst': self.peak_burst,
+                'burst_window_s': BURST_WINDOW,
+                'subscribers': [vars(s) for s in self.subscribers.values()]}
+
+    def summary(self, wait_for_ack: bool) -> tuple[str, bool]:
+        """One report line and whether it is a warning."""
+        subs = list(self.subscribers.values())
+        who = ', '.join(f'{s.node} ({s.reliability}, depth {s.depth or "unknown"})'
+                        for s in subs) or 'no subscriber'
+        text = f'{self.out}: {self.published} published; subscribers: {who}'
+        warn = False
+        if self.unacknowledged:
+            text += (f'; {self.unacknowledged} message(s) not acknowledged by a reliable '
+                     f'subscriber in time (lost for it, or it left)')
+            warn = True
+        elif self.acknowledged is False:
+            text += '; NOT acknowledged by every reliable subscriber at the end'
+            warn = True
+        elif self.acknowledged:
+            text += '; every reliable subscriber acknowledged every message'
+        depth = self.min_depth
+        if depth is not None and self.peak_burst > depth and not wait_for_ack:
+            known = all(s.depth for s in subs)
+            what = f'a subscriber depth of {depth}' if known else \
+                f'the depth {depth} of an rclpy default subscription (subscriber depths ' \
+                f'are not known to the publisher)'
+            text += (f'; up to {self.peak_burst} messages within {BURST_WINDOW:g} s exceed '
+                     f'{what}: a keep-last subscriber that falls {depth} behind drops the '
+                     f'oldest, unreported by DDS (use wait_for_ack:=true, a lower rate or '
+                     f'a deeper subscription)')
+            warn = True
+        if any(s.reliability == 'best_effort' for s in subs):
+            text += '; best-effort subscriber(s): DDS may drop samples unreported'
+        return text, warn
+
+
 class Player(Node):
-    """Publish a bag's topics with the original timing at a rate factor."""
+    """Publish a bag's topics with the recorded timing at a rate factor."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('auv_dive_player', **kwargs)
@@ -90,6 +232,21 @@ class Player(Node):
         d('queue_depth', 1000, _desc('publisher history depth (keep last), messages',
                                      integer_range=[IntegerRange(from_value=1,
                                                                  to_value=100000)]))
+        d('wait_for_ack', False, _desc(
+            'wait for the acknowledgements of reliable subscribers instead of running '
+            'ahead of them (playback then goes as fast as they take messages, at most '
+            'rate)'))
+        d('ack_timeout', 5.0, _desc(
+            'longest wait for an acknowledgement, s; messages still unacknowledged then '
+            'are reported as not acknowledged',
+            floating_point_range=[FloatingPointRange(from_value=0.001, to_value=3600.0)]))
+        d('ack_batch', 1, _desc(
+            'with wait_for_ack: messages published on a topic before the player blocks '
+            'until they are acknowledged (1: one at a time; more is faster, but an '
+            'acknowledgement only says the message reached the subscriber\'s queue, so a '
+            'slow keep-last subscriber may still overwrite what it has not taken)',
+            integer_range=[IntegerRange(from_value=1, to_value=100000)]))
+        d('report_file', '', _desc('write the playback report (JSON) to this file'))
         d('loop', False, _desc('play the bag again and again'))
         path = self.get_parameter('bag').value
         if not path:
@@ -101,37 +258,49 @@ class Player(Node):
         self.clock_period = 1.0 / float(self.get_parameter('clock_rate').value)
         self.offset_ns = int(float(self.get_parameter('start_offset').value) * 1e9)
         self.loop = bool(self.get_parameter('loop').value)
+        self.wait_for_ack = bool(self.get_parameter('wait_for_ack').value)
+        self.ack_timeout = float(self.get_parameter('ack_timeout').value)
+        self.ack_batch = int(self.get_parameter('ack_batch').value)
+        self.report_file = str(self.get_parameter('report_file').value)
         wanted = self._strings('topics')
         exclude = {self.bag.resolve(t) or t for t in self._strings('exclude')}
         remaps = parse_remaps(self._strings('remap'))
-        chosen = [self.bag.resolve(t) for t in wanted] if wanted else list(self.bag.topics)
-        unknown = [w for w, c in zip(wanted, chosen) if c is None]
+        resolved = [self.bag.resolve(t) for t in wanted]
+        unknown = [w for w, c in zip(wanted, resolved) if c is None]
         if unknown:
             msg = (f'topics {unknown} are not in bag {str(self.bag.path)!r} '
                    f'(has {sorted(self.bag.topics)})')
             raise BagError(msg)
+        chosen = [c for c in resolved if c is not None] if wanted else list(self.bag.topics)
         recorded_clock = self.bag.resolve('clock')
         if self.clock_mode == 'auto':
             self.publish_clock = recorded_clock is None or recorded_clock not in chosen
         else:
             self.publish_clock = self.clock_mode == 'player'
         if self.clock_mode in ('player', 'off') and recorded_clock in chosen:
-            chosen.remove(recorded_clock)
+            chosen.remove(str(recorded_clock))
         depth = int(self.get_parameter('queue_depth').value)
-        self.pubs: dict[str, Any] = {}
+        self.pubs: dict[str, Publisher] = {}
         self.out_names: dict[str, str] = {}
+        self.stats: dict[str, TopicStats] = {}
         for topic in chosen:
-            if topic is None or topic in exclude:
+            if topic in exclude:
                 continue
             info = self.bag.topics[topic]
             out = remaps.get(topic, topic)
-            self.pubs[topic] = self.create_publisher(message_class(info.msgtype), out,
-                                                     _qos(info.qos, depth))
+            qos = _qos(info.qos, depth)
+            self.pubs[topic] = self.create_publisher(message_class(info.msgtype), out, qos)
             self.out_names[topic] = out
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10) \
+            self.stats[topic] = TopicStats(out, qos.reliability == ReliabilityPolicy.RELIABLE)
+        self.clock_pub: Publisher | None = self.create_publisher(Clock, '/clock', 10) \
             if self.publish_clock else None
         self._wait(float(self.get_parameter('wait_for_subscribers').value))
         self.published = 0
+        self._last_clock_ns = 0
+        self._matched: dict[str, int] = {}
+        self.span = 0.0           # wall time from the first to the last message, s
+        self.recorded_span = 0.0  # the played messages' log-time span / rate, s
+        self.max_late = 0.0       # latest a message went out after its due time, s
 
     def _strings(self, name: str) -> list[str]:
         try:
@@ -164,13 +333,62 @@ class Player(Node):
                 if p.get_subscription_count() == 0]
         self.get_logger().warning(f'no subscriber after {timeout:g} s on {idle}; playing')
 
+    # -- subscribers and acknowledgements -------------------------------------------------
+    def _refresh_subscribers(self, topic: str) -> None:
+        """Note the subscriptions matched on ``topic`` (when their number changed)."""
+        count = self.pubs[topic].get_subscription_count()
+        if self._matched.get(topic) == count:
+            return
+        self._matched[topic] = count
+        st = self.stats[topic]
+        me = (self.get_name(), self.get_namespace())
+        for info in self.get_subscriptions_info_by_topic(st.out):
+            if (info.node_name, info.node_namespace) == me:
+                continue
+            q = info.qos_profile
+            name = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            reliability = q.reliability.name.lower()
+            depth = q.depth or None
+            st.subscribers.setdefault((name, reliability, depth),
+                                      Subscriber(name, reliability, depth))
+
+    def _ack_batch(self, topic: str) -> int:
+        """Messages on ``topic`` after which ack mode blocks (half a known depth at most)."""
+        known = [s.depth for s in self.stats[topic].subscribers.values() if s.depth]
+        return max(1, min([self.ack_batch] + [d // 2 for d in known]))
+
+    def _await_acks(self, topics: list[str], timeout: float, final: bool) -> bool:
+        """Wait for reliable subscribers to acknowledge ``topics``; True when all did.
+
+        ``final`` (a blocking wait that timed out) counts the pending messages as not
+        acknowledged; otherwise a timeout leaves them pending (try again later).
+        """
+        end = time.monotonic() + timeout
+        done = True
+        for topic in topics:
+            st = self.stats[topic]
+            if not st.reliable or not st.pending:
+                continue
+            left = max(0.0, end - time.monotonic())
+            if self.pubs[topic].wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                st.pending = 0
+                continue
+            done = False
+            if final:
+                st.unacknowledged += st.pending
+                st.pending = 0
+        return done
+
     def _publish_clock(self, bag_ns: int) -> None:
+        if self.clock_pub is None:
+            return
         # never backwards: log times of messages on different topics may interleave
         bag_ns = max(bag_ns, self._last_clock_ns)
         self._last_clock_ns = bag_ns
         self.clock_pub.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000,
                                                 nanosec=bag_ns % 1_000_000_000)))
 
+    # -- playback -------------------------------------------------------------------------
     def play_once(self) -> int:
         """Play the bag once; return the number of messages published."""
         t0 = self.bag.start_time + self.offset_ns
@@ -178,6 +396,12 @@ class Player(Node):
         start = time.monotonic()
         last_clock = -float('inf')
         count = 0
+        first_wall = last_wall = None
+        first_log = last_log = 0
+        ack = self.wait_for_ack
+        unacked: set[str] = set()
+        for topic in self.pubs:
+            self._refresh_subscribers(topic)
         for raw in self.bag.messages(list(self.pubs)):
             if raw.log_time < t0:
                 continue
@@ -190,41 +414,105 @@ class Player(Node):
                     last_clock = now
                 if now >= target:
                     break
-                time.sleep(min(target - now, self.clock_period))
-            if self.clock_pub is not None:
-                self._publish_clock(raw.log_time)
-            self.pubs[raw.topic].publish(raw.data)
+                nap = min(target - now, self.clock_period)
+                if ack and unacked:
+                    # idle until the next message: spend it waiting for acknowledgements
+                    if self._await_acks(sorted(unacked), nap, final=False):
+                        unacked.clear()
+                    continue
+                time.sleep(nap)
+            topic = raw.topic
+            st = self.stats[topic]
+            if ack and st.pending >= self._ack_batch(topic):
+                # one round for every topic in flight: their acknowledgements overlap
+                self._await_acks(sorted(unacked | {topic}), self.ack_timeout, final=True)
+                unacked.clear()
+                now = time.monotonic()
+            self._publish_clock(raw.log_time)
+            self.pubs[topic].publish(raw.data)
+            st.note_publish(now)
+            if st.reliable:
+                unacked.add(topic)
+            if first_wall is None:
+                first_wall, first_log = now, raw.log_time
+            last_wall, last_log = now, raw.log_time
+            self.max_late = max(self.max_late, now - target)
             count += 1
+            if count % 256 == 0:
+                self._refresh_subscribers(topic)
+        if first_wall is not None and last_wall is not None:
+            self.span = last_wall - first_wall
+            self.recorded_span = (last_log - first_log) * 1e-9 / self.rate
         self.published += count
         return count
 
+    def finish(self) -> list[tuple[str, bool]]:
+        """Wait for the last acknowledgements; return the report lines (text, warning)."""
+        for topic in self.pubs:
+            self._matched.pop(topic, None)
+            self._refresh_subscribers(topic)
+        for topic, st in self.stats.items():
+            if not st.reliable or not st.subscribers:
+                continue
+            ok = self.pubs[topic].wait_for_all_acked(
+                Duration(nanoseconds=int(self.ack_timeout * 1e9)))
+            if not ok and self.wait_for_ack:
+                st.unacknowledged += st.pending
+            st.pending = 0
+            st.acknowledged = ok and not st.unacknowledged
+        lines = [st.summary(self.wait_for_ack) for st in self.stats.values()]
+        if self.report_file:
+            report = {'bag': str(self.bag.path), 'rate': self.rate,
+                      'wait_for_ack': self.wait_for_ack, 'published': self.published,
+                      'span_s': self.span, 'recorded_span_s': self.recorded_span,
+                      'max_late_s': self.max_late,
+                      'topics': {t: st.as_dict() for t, st in self.stats.items()}}
+            try:
+                Path(self.report_file).write_text(json.dumps(report, indent=1),
+                                                  encoding='utf8')
+            except OSError as exc:
+                lines.append((f'report_file {self.report_file!r} not written: '
+                              f'{exc.strerror or exc}', True))
+        return lines
+
     def play(self) -> None:
-        """Play once (or forever with ``loop``), logging what was published."""
+        """Play once (or forever with ``loop``), then log what was published."""
         while True:
             n = self.play_once()
-            self.get_logger().info(f'played {n} messages of {self.bag.path} at x{self.rate:g}')
+            late = f', up to {self.max_late:.3f} s behind schedule' \
+                if self.max_late > 0.05 else ''
+            self.get_logger().info(
+                f'played {n} messages of {self.bag.path} at x{self.rate:g} in '
+                f'{self.span:.3f} s (recorded {self.recorded_span:.3f} s at this rate'
+                f'{late})')
             if not self.loop or n == 0:
-                return
+                break
+        for text, warn in self.finish():
+            if warn:
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
 
 
 def main(args: list[str] | None = None) -> int:
     """Play the bag given by the ``bag`` parameter; return 0, or 2 on a start-up error."""
-    rclpy.init(args=args)
-    try:
-        node = Player()
-    except (BagError, rclpy.exceptions.InvalidParameterValueException,
-            rclpy.exceptions.InvalidParameterTypeException) as exc:
-        print(f'[auv_dive_player] error: {exc}', file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        node.play()
-        time.sleep(0.5)  # let reliable writers deliver their last samples
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with tempfile.TemporaryDirectory(prefix='auv_dive_player_') as tmpdir:
+        use_fast_heartbeat(tmpdir)
+        rclpy.init(args=args)
+        try:
+            node = Player()
+        except (BagError, rclpy.exceptions.InvalidParameterValueException,
+                rclpy.exceptions.InvalidParameterTypeException) as exc:
+            print(f'[auv_dive_player] error: {exc}', file=sys.stderr, flush=True)
+            rclpy.try_shutdown()
+            return 2
+        try:
+            node.play()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

@@ -93,6 +93,12 @@ def publisher(env: dict[str, str], out: Path, *args: str) -> Proc:
                 env)
 
 
+def counter(env: dict[str, str], bag: Path, out: Path, depth: int = 10) -> Proc:
+    """Start test/auv_dive_bag/counter_proc.py: depth-``depth`` subscribers of bag's topics."""
+    return Proc([sys.executable, str(HERE / 'counter_proc.py'), '--bag', str(bag), '--out',
+                 str(out), '--depth', str(depth)], env)
+
+
 def sent(out: Path) -> dict[str, list[list[int]]]:
     """Return what the test publisher published: {topic: [[k, stamp_ns], ...]}."""
     return json.loads(out.read_text())['sent']

@@ -113,3 +113,109 @@ def test_player_bad_bag_is_a_clear_error(ros_env: dict, tmp_path: Path) -> None:
     play = rosproc.player(ros_env, tmp_path / 'nope')
     assert play.wait(30) == 2
     assert 'does not exist' in play.output
+
+
+# -- reports, acknowledgements, pacing by recorded (sim) time ---------------------------
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+
+
+@pytest.fixture(scope='module')
+def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A lockstep bag (log time = sim time): 6 s of the paper scenario, 6 x 300 messages."""
+    from auv_dive_bag.headless import record_headless
+
+    path = tmp_path_factory.mktemp('sim') / 'lockstep'
+    record_headless(path, CONFIG / 'controller_robust.yaml', CONFIG / 'scenario_paper.yaml',
+                    duration=6.0)
+    return path
+
+
+def _play_to_counter(ros_env: dict, bag: Path, tmp_path: Path, *params: str
+                     ) -> tuple[dict, dict[str, int], str]:
+    """Play ``bag`` to a depth-10 counting subscriber; return (report, counts, output)."""
+    import json
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    counts_file = tmp_path / 'counts.json'
+    counter = rosproc.counter(ros_env, bag, counts_file)
+    try:
+        counter.wait_for('subscribed')
+        report_file = tmp_path / 'report.json'
+        play = rosproc.player(ros_env, bag, 'wait_for_subscribers:=30.0',
+                              f'report_file:={report_file}', *params)
+        assert play.wait(300) == 0, play.output
+        report = json.loads(report_file.read_text())
+        want = {t: v['published'] for t, v in report['topics'].items()}
+        # the subscriber is done when it has everything, or its counts stop changing
+        end = time.monotonic() + 60.0
+        last: dict[str, int] = {}
+        stable = time.monotonic()
+        while time.monotonic() < end:
+            try:
+                now = json.loads(counts_file.read_text())
+            except (OSError, ValueError):
+                now = {}
+            if now == want:
+                break
+            if now != last:
+                last, stable = now, time.monotonic()
+            elif time.monotonic() - stable > 5.0:
+                break
+            time.sleep(0.05)
+    finally:
+        counter.stop(signal.SIGINT)
+    return report, json.loads(counts_file.read_text()), play.output
+
+
+def test_report_counts_per_topic_and_acknowledgements(ros_env: dict, tmp_path: Path,
+                                                      sim_bag: Path) -> None:
+    report, counts, output = _play_to_counter(ros_env, sim_bag, tmp_path, 'rate:=4.0')
+    bag = open_bag(sim_bag)
+    assert report['published'] == bag.message_count == 1800
+    assert {t: v['published'] for t, v in report['topics'].items()} == \
+        {t: i.count for t, i in bag.topics.items()}
+    for topic, entry in report['topics'].items():
+        assert entry['reliable'] and entry['acknowledged'] is True, (topic, entry)
+        assert [s['node'] for s in entry['subscribers']] == ['/test_counter']
+        assert f'{topic}: {entry["published"]} published' in output
+    assert 'every reliable subscriber acknowledged every message' in output
+
+
+def test_wait_for_ack_loses_nothing_at_a_rate_where_plain_play_warns(
+        ros_env: dict, tmp_path: Path, sim_bag: Path) -> None:
+    # rate 100: 1800 messages in 60 ms, far more than a depth-10 subscriber holds
+    plain, _, out_plain = _play_to_counter(ros_env, sim_bag, tmp_path / 'a', 'rate:=100.0')
+    assert 'exceed the depth 10' in out_plain and 'wait_for_ack:=true' in out_plain
+    assert all(v['peak_burst'] > 10 for v in plain['topics'].values())
+    acked, counts, out_ack = _play_to_counter(ros_env, sim_bag, tmp_path / 'b',
+                                              'rate:=100.0', 'wait_for_ack:=true')
+    assert counts == {t: v['published'] for t, v in acked['topics'].items()}
+    assert sum(counts.values()) == 1800
+    assert all(v['unacknowledged'] == 0 for v in acked['topics'].values())
+    assert 'exceed the depth' not in out_ack
+
+
+def test_paces_by_recorded_sim_time_and_publishes_clock(ros_env: dict, tmp_path: Path,
+                                                        sim_bag: Path) -> None:
+    dst = tmp_path / 'replayed'
+    report_file = tmp_path / 'report.json'
+    _replay(ros_env, sim_bag, dst, 'clock:=player', f'report_file:={report_file}',
+            "exclude:=['/clock']")
+    import json
+    report = json.loads(report_file.read_text())
+    # the recorded span is the sim-time span (log time = sim time): 6 s minus one period
+    src = open_bag(sim_bag)
+    assert report['recorded_span_s'] == pytest.approx((src.end_time - src.start_time) * 1e-9)
+    assert report['recorded_span_s'] == pytest.approx(5.98)
+    # wall-clock span of the playback (1 % in bench/bench_player.py on a 60 s bag)
+    assert report['span_s'] == pytest.approx(report['recorded_span_s'], abs=0.15)
+    b = _decoded(dst)
+    odom = np.array([lt for lt, _ in b['/odom']], dtype=float) * 1e-9
+    assert odom[-1] - odom[0] == pytest.approx(5.98, abs=0.2)
+    # /clock from the recorded (sim) time: it runs over the bag's sim-time window
+    clock = np.array([_stamp(m) for _, m in b['/clock']], dtype=np.int64)
+    assert np.all(np.diff(clock) >= 0)
+    assert clock[0] >= src.start_time and clock[-1] <= src.end_time
+    assert (clock[-1] - clock[0]) * 1e-9 == pytest.approx(5.98, abs=0.1)
+    # every odom stamp (sim time) had its /clock published first: stamps <= clock then
+    assert len(b['/odom']) == 300
