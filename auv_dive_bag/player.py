@@ -24,7 +24,6 @@ messages (the report says when bursts exceed a subscriber's depth).
 from __future__ import annotations
 
 import json
-import os
 import sys
 import tempfile
 import time
@@ -47,6 +46,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from .errors import BagError
+from .fastdds import use_fast_heartbeat
 from .msgdefs import message_class
 from .reader import Bag, open_bag
 
@@ -56,19 +56,6 @@ BURST_WINDOW = 0.1
 #: history depth assumed for a subscriber whose depth is unknown (DDS discovery does not
 #: carry it): rclpy's default
 DEFAULT_SUBSCRIBER_DEPTH = 10
-#: Fast DDS profile of the player's writers: a heartbeat (which reliable readers answer
-#: with an acknowledgement) every 5 ms instead of every 3 s, so acknowledgements come
-#: within ~10 ms, not 3 s; a writer with nothing unacknowledged sends none.
-HEARTBEAT_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <data_writer profile_name="auv_dive_player_writer" is_default_profile="true">
-    <times>
-      <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
-    </times>
-  </data_writer>
-</profiles>
-"""
-PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
 def _desc(text: str, **kw: Any) -> ParameterDescriptor:
@@ -97,22 +84,6 @@ def parse_remaps(entries: list[str]) -> dict[str, str]:
             raise BagError(msg)
         out['/' + src.strip().lstrip('/')] = dst.strip()
     return out
-
-
-def use_fast_heartbeat(tmpdir: str) -> Path | None:
-    """Give this process's Fast DDS writers a 5 ms heartbeat (call before rclpy.init).
-
-    Nothing is changed when the user set a Fast DDS profiles file or another RMW.
-    Returns the profile written (remove it after the node exists), or None.
-    """
-    if any(os.environ.get(v) for v in PROFILE_VARS):
-        return None
-    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
-        return None
-    path = Path(tmpdir) / 'auv_dive_player_fastdds.xml'
-    path.write_text(HEARTBEAT_PROFILE, encoding='utf8')
-    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
-    return path
 
 
 @dataclass

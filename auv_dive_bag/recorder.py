@@ -11,6 +11,13 @@ Log time (``log_time`` parameter): ``sim`` = the ``/clock`` time of the message'
 ``sim`` for a lockstep run (the embedded simulator parameters say ``lockstep: true``) or
 with ``use_sim_time``, else ``receive``. Publish time = the DDS source timestamp.
 
+Health (REP 107): every ``status_period`` s one DiagnosticStatus on ``/diagnostics``, name
+``auv_dive_recorder: bag``, ``hardware_id`` = host/node/pid, values bag, log_time,
+messages, topics, bytes, write errors, held; level and message text change only when the
+state changes: OK ``recording``, WARN ``waiting for /clock (log_time: sim)``, WARN ``no
+message for <stall_timeout> s``, ERROR on a write failure. The recorder never records its
+own statuses (they are recognised by their hardware_id).
+
 Chunks are written at least every ``max_chunk_interval`` s, which bounds the loss after a
 SIGKILL (``bag recover PATH`` rebuilds the bag). SIGINT/SIGTERM close the bag cleanly. On
 a full disk or a file-size limit the bag is cut back to its last complete chunk and
@@ -20,7 +27,9 @@ exits 1 with a one-line message. A start that fails leaves no bag directory behi
 from __future__ import annotations
 
 import os
+import socket
 import sys
+import tempfile
 import time
 from datetime import datetime
 from pathlib import Path
@@ -45,6 +54,7 @@ from auv_dive_ros import conversions as cv
 from auv_dive_ros.contract import ALL_TOPICS as RUN_TOPICS
 
 from .errors import BagError, BagWriteError
+from .fastdds import use_fast_heartbeat
 from .msgdefs import message_class, msgdef, typestore
 from .simtime import STAMPED_FIRST_FIELDS, SimTimeline, cdr_stamp
 from .writer import BagWriter, qos_dict, run_config
@@ -138,6 +148,12 @@ class Recorder(Node):
         d('discovery_period', 0.5, _desc(
             'graph polling period for untyped/all topics and QoS changes, s',
             floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
+        d('status_period', 1.0, _desc(
+            'period of the health status on /diagnostics, s',
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=3600.0)]))
+        d('stall_timeout', 5.0, _desc(
+            'WARN when no message was received for this long (after the first), s',
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=86400.0)]))
         d('controller_params_file', '', _desc('controller parameter YAML to embed'))
         d('vehicle_params_file', '', _desc('vehicle parameter YAML to embed'))
         d('scenario_file', '', _desc('scenario file to embed'))
@@ -203,6 +219,14 @@ class Recorder(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.failure: str | None = None
         self._diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.hardware_id = (f'{socket.gethostname()}{self.get_fully_qualified_name()}'
+                            f'/{os.getpid()}')
+        self._own_status = self.hardware_id.encode()
+        self.status_name = f'{self.get_name()}: bag'
+        self.state: tuple[int, str] | None = None
+        self._stall_timeout = float(self.get_parameter('stall_timeout').value)
+        self._last_count = -1
+        self._last_change = time.monotonic()
         self.clock_topic = CLOCK_TOPIC
         self.timeline: SimTimeline | None = None
         if self.log_time == 'sim':
@@ -222,22 +246,61 @@ class Recorder(Node):
                           self._discover, clock=steady)
         self.create_timer(min(0.1, self.writer.chunk_interval / 2), self._on_flush_timer,
                           clock=steady)
+        self.create_timer(float(self.get_parameter('status_period').value),
+                          self._on_status_timer, clock=steady)
         self.get_logger().info(
             f'recording {len(self._subs)} topic(s){" + all discovered" if self.all_topics else ""}'
             f' to {self.writer.path} ({self.writer.compression}, flush <= '
             f'{self.writer.chunk_interval:g} s, log time: {self.log_time})')
 
     # -- health ---------------------------------------------------------------------------
-    def publish_status(self, level: int, message: str, sync: bool = True) -> None:
-        """Publish the recorder's state on /diagnostics (0 OK, 2 ERROR).
+    def health(self) -> tuple[int, str]:
+        """Return the recorder's state: (level 0 OK / 1 WARN / 2 ERROR, message text).
 
-        Only a failure is published (the recorder does not record its own messages).
+        The text names the state only (numbers are in the values), so it changes only
+        when the state does.
         """
+        if self.failure is not None:
+            return 2, self.failure
+        count = self.writer.message_count + (self.timeline.held if self.timeline else 0)
+        now = time.monotonic()
+        if count != self._last_count:
+            self._last_count, self._last_change = count, now
+        if self.timeline is not None and not self.timeline.started:
+            return 1, 'waiting for /clock (log_time: sim)'
+        if count and now - self._last_change >= self._stall_timeout:
+            return 1, f'no message for {self._stall_timeout:g} s'
+        return 0, 'recording'
+
+    def status_values(self) -> dict[str, object]:
+        """Key/values of the status: what the bag holds so far."""
+        return {'bag': str(self.writer.path), 'log_time': self.log_time,
+                'messages': self.writer.message_count, 'topics': len(self._channels),
+                'bytes': self.writer.bytes_written,
+                'write errors': 0 if self.failure is None else 1,
+                'held': self.timeline.held if self.timeline else 0}
+
+    def _on_status_timer(self) -> None:
+        level, message = self.health()
+        if (level, message) != self.state:
+            # one call site per severity (rclpy refuses to change it at a call site)
+            if level == 0:
+                self.get_logger().info(f'status OK: {message}')
+            elif level == 1:
+                self.get_logger().warning(f'status WARN: {message}')
+            else:
+                self.get_logger().error(f'status ERROR: {message}')
+        self.publish_status(level, message, sync=False)
+
+    def publish_status(self, level: int, message: str, sync: bool = True) -> None:
+        """Publish the recorder's state on /diagnostics (0 OK, 1 WARN, 2 ERROR).
+
+        ``sync``: wait (up to 1 s) until reliable subscribers have it (before exiting).
+        """
+        self.state = (level, message)
         t = self.get_clock().now().nanoseconds * 1e-9
-        values = {'bag': str(self.writer.path), 'messages': self.writer.message_count,
-                  'log_time': self.log_time}
-        st = cv.diagnostic_status(f'{self.get_name()}: bag', self.get_name(), level,
-                                  message, values)
+        st = cv.diagnostic_status(self.status_name, self.hardware_id, level, message,
+                                  self.status_values())
         try:
             self._diag.publish(cv.diagnostic_array(t, [st]))
             if sync:
@@ -326,8 +389,15 @@ class Recorder(Node):
         timeline = self.timeline
         is_clock = topic == self.clock_topic
         stamped = stamped_type(msgtype)
+        own = self._own_status if topic == DIAGNOSTICS_TOPIC else None
 
-        def take(cid: int, data: bytes, info: Any) -> None:
+        def take(data: bytes, info: Any) -> None:
+            if own is not None and own in data:
+                return          # the recorder's own health status
+            cid = channels.get(topic)
+            if cid is None:
+                _, offered = self._qos_for(topic)
+                cid = channels[topic] = writer.add_topic(topic, msgtype, offered)
             source = info['source_timestamp']
             if timeline is None:
                 # receive time: the DDS reception stamp (no executor latency)
@@ -340,11 +410,7 @@ class Recorder(Node):
 
         def on_message(data: bytes, info: Any) -> None:
             try:
-                cid = channels.get(topic)
-                if cid is None:
-                    _, offered = self._qos_for(topic)
-                    cid = channels[topic] = writer.add_topic(topic, msgtype, offered)
-                take(cid, data, info)
+                take(data, info)
                 # Drain what else is queued on this reader now: one executor cycle per
                 # burst instead of per message (the executor's per-message cost limits
                 # throughput).
@@ -354,7 +420,7 @@ class Recorder(Node):
                         got = handle.take_message(msg_class, True)
                     if got is None:
                         break
-                    take(cid, got[0], got[1])
+                    take(got[0], got[1])
                 if timeline is not None:
                     timeline.release()
             except BagWriteError as exc:
@@ -433,6 +499,12 @@ def lower_priority(nice: int) -> int:
 def main(args: list[str] | None = None) -> int:
     """Run the recorder until SIGINT/SIGTERM; return 0, 2 on a start-up error, 1 on a
     write error (disk full, file-size limit: the bag keeps what was complete)."""
+    with tempfile.TemporaryDirectory(prefix='auv_dive_recorder_') as tmpdir:
+        use_fast_heartbeat(tmpdir)      # the ERROR status is acknowledged before exit
+        return _run(args)
+
+
+def _run(args: list[str] | None) -> int:
     if hasattr(signal, 'SIGXFSZ'):
         # past RLIMIT_FSIZE a write fails with EFBIG instead of killing the process
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

@@ -397,6 +397,11 @@ class BagWriter:
         self._last_flush = time.monotonic()
 
     @property
+    def bytes_written(self) -> int:
+        """Bytes of the MCAP file up to its last complete chunk."""
+        return self._mcap.committed.offset
+
+    @property
     def message_count(self) -> int:
         """Messages written so far."""
         return sum(t.count for t in self.topics.values())

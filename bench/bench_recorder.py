@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -24,61 +25,171 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def publish(rate: float, seconds: float, out: str) -> None:
-    """Child mode: publish Odometry at ``rate`` msg/s (1 ms batches); write count to out."""
+def odom_cdr() -> tuple[bytearray, int]:
+    """Serialized Odometry (frame ids set) and the byte offset of its pose.position.x."""
+    import struct
+
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
+
+    msg = Odometry()
+    msg.header.frame_id = 'odom'
+    msg.child_frame_id = 'base_link'
+    msg.pose.pose.position.x = -1.2345e-300     # a sentinel found in the CDR bytes
+    data = bytearray(serialize_message(msg))
+    return data, data.index(struct.pack('<d', -1.2345e-300))
+
+
+def publish(rate: float, seconds: float, out: str, first: int = 0, step: int = 1,
+            raw: bool = True) -> None:
+    """Child mode: publish Odometry at ``rate`` msg/s (1 ms batches); write count to out.
+
+    Message j carries pose.position.x = first + j * step (several publishers interleave
+    their numbers). ``raw``: publish the CDR bytes of an Odometry with x patched in
+    (rclpy publishes serialized bytes as they are), so the Python message conversion,
+    ~60 us per Odometry here, does not limit the rate; the recorder receives the same
+    samples as from a typed publisher.
+    """
+    import struct
+
     import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     rclpy.init()
-    node = rclpy.create_node('bench_publisher')
+    node = rclpy.create_node(f'bench_publisher_{first}')
     pub = node.create_publisher(Odometry, 'odom', QoSProfile(
         depth=10000, reliability=ReliabilityPolicy.RELIABLE))
-    end = time.monotonic() + 10.0
+    end = time.monotonic() + 30.0
     while pub.get_subscription_count() == 0 and time.monotonic() < end:
         time.sleep(0.02)
     time.sleep(0.3)
     msg = Odometry()
     msg.header.frame_id = 'odom'
     msg.child_frame_id = 'base_link'
+    data, offset = odom_cdr()
+    pack = struct.Struct('<d').pack_into
     n = int(rate * seconds)
     t0 = time.monotonic()
     k = 0
     while k < n:
         due = min(n, int((time.monotonic() - t0) * rate) + 1)
         while k < due:
-            msg.pose.pose.position.x = float(k)
-            pub.publish(msg)
+            x = float(first + k * step)
+            if raw:
+                pack(data, offset, x)
+                pub.publish(bytes(data))
+            else:
+                msg.pose.pose.position.x = x
+                pub.publish(msg)
             k += 1
         time.sleep(0.001)
     elapsed = time.monotonic() - t0
+    from rclpy.duration import Duration
+    pub.wait_for_all_acked(Duration(seconds=30))   # a writer gone drops what is in flight
     Path(out).write_text(f'{n} {elapsed}')
-    time.sleep(0.5)
     node.destroy_node()
     rclpy.try_shutdown()
 
 
-def bench_rate(rate: float, seconds: float, tmp: Path, env: dict[str, str]) -> tuple:
-    """Record one publisher run; return (sent, recorded, achieved rate, in order)."""
+def wait_written(bag: Path, quiet: float = 1.5, timeout: float = 120.0) -> None:
+    """Wait until the recorder has written what it took (the MCAP stops growing).
+
+    The recorder flushes at least every 0.5 s, so ``quiet`` s without growth means its
+    DDS queue is empty.
+    """
+    end = time.monotonic() + timeout
+    size, since = -1, time.monotonic()
+    while time.monotonic() < end and time.monotonic() - since < quiet:
+        now = sum(f.stat().st_size for f in bag.glob('*.mcap')) if bag.is_dir() else 0
+        if now != size:
+            size, since = now, time.monotonic()
+        time.sleep(0.05)
+
+
+def bench_rate(rate: float, seconds: float, tmp: Path, env: dict[str, str],
+               publishers: int = 1, raw: bool = True, module: str = 'auv_dive_bag.recorder'
+               ) -> tuple[int, int, float, bool]:
+    """Record one run of ``publishers`` processes; return (sent, recorded, rate, in order).
+
+    In order: each publisher's messages are recorded in the order it published them.
+    """
     from auv_dive_bag.reader import open_bag
 
-    bag = tmp / f'bag_{int(rate)}'
-    rec = subprocess.Popen([sys.executable, '-m', 'auv_dive_bag.recorder', '--ros-args',
+    tag = f'{int(rate)}_{publishers}_{int(time.monotonic() * 1000)}'
+    bag = tmp / f'bag_{tag}'
+    rec = subprocess.Popen([sys.executable, '-m', module, '--ros-args',
                             '-p', f'output:={bag}', '-p', "topics:=['odom']"], env=env,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    out = tmp / f'sent_{int(rate)}.txt'
-    subprocess.run([sys.executable, __file__, '--publish', str(rate), str(seconds), str(out)],
-                   env=env, check=True)
-    time.sleep(1.5)
+    outs = [tmp / f'sent_{tag}_{i}.txt' for i in range(publishers)]
+    pubs = [subprocess.Popen([sys.executable, __file__, '--publish', str(rate / publishers),
+                              str(seconds), str(out), '--first', str(i), '--step',
+                              str(publishers)] + ([] if raw else ['--typed']), env=env)
+            for i, out in enumerate(outs)]
+    for p in pubs:
+        p.wait(600)
+    wait_written(bag)
     rec.send_signal(signal.SIGINT)
-    rec.wait(60)
-    n, elapsed = out.read_text().split()
+    rec.wait(120)
+    sent, elapsed = 0, 0.0
+    for out in outs:
+        n, t = out.read_text().split()
+        sent += int(n)
+        elapsed = max(elapsed, float(t))
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
         b = open_bag(bag)
-    xs = [m.pose.pose.position.x for _, m in b.decoded(['odom'])]
-    in_order = xs == [float(k) for k in range(len(xs))]
-    return int(n), len(xs), int(n) / float(elapsed), in_order
+    xs = [int(m.pose.pose.position.x) for _, m in b.decoded(['odom'])]
+    in_order = all([x for x in xs if x % publishers == i] == list(
+        range(i, sent, publishers)) for i in range(publishers)) if len(xs) == sent else \
+        all(a < b for a, b in zip(xs, xs[1:]) if a % publishers == b % publishers)
+    if len(xs) < sent:
+        missing = sorted(set(range(sent)) - set(xs))
+        print(f'  missing {len(missing)}: {missing[:5]} ... {missing[-5:]}', flush=True)
+    shutil.rmtree(bag, ignore_errors=True)
+    return sent, len(xs), sent / elapsed, in_order
+
+
+def bench_writer(tmp: Path, n: int = 200_000) -> None:
+    """Offline write speed (CPU time): the bag writer (own MCAP writer) vs the mcap Writer."""
+    import struct
+
+    from mcap.writer import CompressionType, Writer
+
+    from auv_dive_bag.msgdefs import msgdef
+    from auv_dive_bag.writer import BagWriter, qos_dict
+
+    data, offset = odom_cdr()
+    msgs = []
+    for k in range(1000):
+        struct.pack_into('<d', data, offset, float(k))
+        msgs.append(bytes(data))
+    figures = {}
+    for compression in ('zstd', 'none'):
+        t0 = time.process_time()
+        with BagWriter(tmp / f'own_{compression}', compression=compression) as w:
+            cid = w.add_topic('/odom', 'nav_msgs/msg/Odometry', [qos_dict()])
+            write = w.write
+            for k in range(n):
+                write(cid, k * 1000, msgs[k % 1000], k * 1000)
+        own = n / (time.process_time() - t0)
+        definition, _ = msgdef('nav_msgs/msg/Odometry')
+        t0 = time.process_time()
+        with open(tmp / f'mcap_{compression}.mcap', 'wb') as f:
+            mw = Writer(f, chunk_size=1024 * 1024, compression=CompressionType.ZSTD
+                        if compression == 'zstd' else CompressionType.NONE)
+            mw.start('ros2', 'bench')
+            sid = mw.register_schema('nav_msgs/msg/Odometry', 'ros2msg', definition.encode())
+            cid = mw.register_channel('/odom', 'cdr', sid)
+            add = mw.add_message
+            for k in range(n):
+                add(cid, k * 1000, msgs[k % 1000], k * 1000, k)
+            mw.finish()
+        figures[compression] = (own, n / (time.process_time() - t0))
+    for compression, (own, other) in figures.items():
+        print(f'writer ({compression}, per CPU second): bag writer (own MCAP writer) '
+              f'{own:,.0f} msg/s, mcap Writer {other:,.0f} msg/s ({n} Odometry, '
+              f'{len(msgs[0])} B each)')
 
 
 def bench_offline(tmp: Path, sim_seconds: float) -> None:
@@ -190,19 +301,33 @@ def main() -> None:
     """Run the benchmark and print its figures."""
     ap = argparse.ArgumentParser()
     ap.add_argument('--publish', nargs=3, metavar=('RATE', 'SECONDS', 'OUT'))
+    ap.add_argument('--first', type=int, default=0, help='(--publish) first number')
+    ap.add_argument('--step', type=int, default=1, help='(--publish) number step')
+    ap.add_argument('--typed', action='store_true',
+                    help='publish Odometry objects (rclpy converts each), not CDR bytes')
+    ap.add_argument('--publishers', type=int, default=2,
+                    help='publisher processes sharing the rate')
+    ap.add_argument('--repeat', type=int, default=1, help='runs per rate (median)')
+    ap.add_argument('--recorder', default='auv_dive_bag.recorder',
+                    help='recorder module (to measure another version)')
     ap.add_argument('--rates', default='5000,10000,15000,20000')
     ap.add_argument('--seconds', type=float, default=3.0)
     ap.add_argument('--sim-seconds', type=float, default=120.0)
-    ap.add_argument('--only', default='recorder,offline,recover,rss',
+    ap.add_argument('--only', default='writer,recorder,offline,recover,rss',
                     help='comma-separated parts to run')
     ap.add_argument('--rss-seconds', type=float, default=300.0)
     ap.add_argument('--rss-rate', type=float, default=500.0)
     args = ap.parse_args()
     if args.publish:
-        publish(float(args.publish[0]), float(args.publish[1]), args.publish[2])
+        publish(float(args.publish[0]), float(args.publish[1]), args.publish[2],
+                args.first, args.step, not args.typed)
         return
+    sys.path.insert(0, str(REPO / 'test'))
+    from ros_domain import DomainLease      # a domain no other DDS process here uses
+
+    lease = DomainLease()
     env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 232)
+    env['ROS_DOMAIN_ID'] = str(lease.domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONPATH'] = os.pathsep.join([str(REPO)] + [
         p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
@@ -210,17 +335,30 @@ def main() -> None:
     parts = set(args.only.split(','))
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
+        if 'writer' in parts:
+            bench_writer(tmp)
         if 'recover' in parts:
             bench_recover(tmp)
         if 'rss' in parts:
             bench_rss(tmp, env, args.rss_seconds, args.rss_rate)
         for rate in (float(r) for r in args.rates.split(',') if 'recorder' in parts):
-            sent, got, achieved, ordered = bench_rate(rate, args.seconds, tmp, env)
-            lost = sent - got
-            print(f'recorder: target {rate:>7.0f} msg/s, published {achieved:>7.0f} msg/s, '
-                  f'{sent} sent, {got} recorded, lost {lost}, in order: {ordered}')
-            if lost == 0 and ordered:
-                best = max(best, achieved)
+            ok = 0
+            for _ in range(args.repeat):
+                load = os.getloadavg()[0]
+                sent, got, achieved, ordered = bench_rate(
+                    rate, args.seconds, tmp, env, args.publishers, not args.typed,
+                    args.recorder)
+                lost = sent - got
+                print(f'recorder: target {rate:>7.0f} msg/s, published {achieved:>7.0f} '
+                      f'msg/s by {args.publishers} publisher(s) '
+                      f'({"typed" if args.typed else "CDR bytes"}), {sent} sent, {got} '
+                      f'recorded, lost {lost}, in order: {ordered}; load {load:.1f}',
+                      flush=True)
+                if lost == 0 and ordered:
+                    ok += 1
+                    best = max(best, achieved)
+            if ok * 2 <= args.repeat:
+                break       # lost in most runs: higher rates will not do better
         if 'recorder' in parts:
             print(f'recorder throughput with zero loss: {best:.0f} msg/s (Odometry, target '
                   f'>= 20000)')

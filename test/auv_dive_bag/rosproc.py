@@ -102,3 +102,59 @@ def counter(env: dict[str, str], bag: Path, out: Path, depth: int = 10) -> Proc:
 def sent(out: Path) -> dict[str, list[list[int]]]:
     """Return what the test publisher published: {topic: [[k, stamp_ns], ...]}."""
     return json.loads(out.read_text())['sent']
+
+
+class StatusProbe:
+    """In-process subscriber of /diagnostics keeping the statuses named ``name``.
+
+    Use as a context manager (after the test's ROS environment is set: ``ros_env``).
+    """
+
+    def __init__(self, name: str = 'auv_dive_recorder: bag') -> None:
+        self.name = name
+        self.statuses: list = []
+
+    def __enter__(self) -> StatusProbe:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile
+
+        rclpy.init()
+        self._rclpy = rclpy
+        self.node = rclpy.create_node('status_probe')
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_msg,
+                                      QoSProfile(depth=100))
+        self._stop = threading.Event()
+        self._spin = threading.Thread(target=self._loop, daemon=True)
+        self._spin.start()
+        return self
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            self._rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def _on_msg(self, msg) -> None:
+        self.statuses.extend(s for s in msg.status if s.name == self.name)
+
+    def wait_for(self, predicate, what: str, timeout: float = 30.0):
+        """Wait for a status satisfying ``predicate``; return it."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for s in list(self.statuses):
+                if predicate(s):
+                    return s
+            time.sleep(0.05)
+        seen = [(s.level, s.message) for s in self.statuses[-5:]]
+        msg = f'no status {what} within {timeout} s; last: {seen}'
+        raise AssertionError(msg)
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._spin.join(5)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown()
+
+
+def values(status) -> dict[str, str]:
+    """A DiagnosticStatus's key/values as a dict."""
+    return {kv.key: kv.value for kv in status.values}

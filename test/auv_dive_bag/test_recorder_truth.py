@@ -121,9 +121,14 @@ def test_full_disk_degrades(ros_env: dict, tmp_path: Path) -> None:
     rclpy.init()
     node = rclpy.create_node('diag_probe')
     errors: list[str] = []
-    node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
-        s.message for s in m.status if s.level == b'\x02' and 'recorder' in s.name),
-        QoSProfile(depth=10))
+    statuses: list[bytes] = []
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        mine = [s for s in msg.status if 'recorder' in s.name]
+        statuses.extend(s.level for s in mine)
+        errors.extend(s.message for s in mine if s.level == b'\x02')
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QoSProfile(depth=10))
     stop = threading.Event()
     spin = threading.Thread(target=lambda: [rclpy.spin_once(node, timeout_sec=0.05)
                                             for _ in iter(stop.is_set, True)], daemon=True)
@@ -135,6 +140,11 @@ def test_full_disk_degrades(ros_env: dict, tmp_path: Path) -> None:
                '-p', 'chunk_size:=65536']
         proc = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True, preexec_fn=cap)
+        # the probe hears the recorder (its periodic status) before the disk fills
+        deadline = time.monotonic() + 30.0
+        while not statuses and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert statuses == [b'\x00'] * len(statuses)
         pub = rosproc.publisher(ros_env, tmp_path / 'sent.json', '--rate', '2000',
                                 '--duration', '4', '--topics', 'odom')
         out, _ = proc.communicate(timeout=90)
@@ -161,7 +171,7 @@ def test_full_disk_degrades(ros_env: dict, tmp_path: Path) -> None:
     xs = [m.pose.pose.position.x for _, m in b.decoded(['odom'])]
     assert xs == [float(k) for k in range(kept)]  # a gap-free prefix
     assert _rosbags_counts(bag) == {'/odom': kept}
-    assert errors and 'File too large' in errors[0]
+    assert errors and "File too large" in errors[0], out
 
 
 def test_unknown_topic_type_leaves_nothing(ros_env: dict, tmp_path: Path) -> None:
