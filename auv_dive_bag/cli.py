@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the ``bag`` command; exit status 2 on a bag error (message on stderr)."""
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
+        return int(args.func(args))
     except BagError as exc:
         print(f'bag {args.command}: error: {exc}', file=sys.stderr)
         return 2

@@ -25,11 +25,11 @@ import sys
 import zlib
 from array import array
 from dataclasses import dataclass, field
-from typing import IO, Mapping
+from typing import IO, Callable, Mapping
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd,
+from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd,
                           Footer, Header, Metadata, MetadataIndex, Schema, Statistics,
                           SummaryOffset)
 
@@ -37,6 +37,8 @@ MAGIC = b'\x89MCAP0\r\n'
 _MSG = struct.Struct('<BQHIQQ')           # opcode, length, channel, sequence, log, publish
 _MSG_BODY = 2 + 4 + 8 + 8
 _INDEX_HEAD = struct.Struct('<BQHI')      # opcode, length, channel, records byte length
+#: chunk record head: opcode, length, start, end, uncompressed size, CRC, compression length
+_CHUNK_HEAD = struct.Struct('<BQQQQII')
 
 
 @dataclass
@@ -51,12 +53,13 @@ class Committed:
     channel_counts: dict[int, int] = field(default_factory=dict)
 
 
-def _compress(data: bytes, compression: str) -> bytes:
+def _compress(data: bytes | bytearray, compression: str) -> bytes | bytearray:
+    """Compress a chunk's records (the buffer itself for no compression)."""
     if compression == 'zstd':
-        import zstandard
+        import zstandard    # lazy: only the chosen compressor is loaded
         return zstandard.compress(data)
     if compression == 'lz4':
-        import lz4.frame
+        import lz4.frame    # lazy, as above
         return bytes(lz4.frame.compress(data))
     return data
 
@@ -159,31 +162,42 @@ class McapFile:
         return len(self._chunk)
 
     def flush_chunk(self) -> None:
-        """Write the open chunk and its message indexes (nothing if it has no message)."""
+        """Write the open chunk and its message indexes (nothing if it has no message).
+
+        The chunk record is written from the open buffer and the compressed bytes as
+        they are (no copy into a record builder), so a 1 MB chunk allocates only its
+        compressed form.
+        """
         if not self._chunk_msgs:
             return
-        data = bytes(self._chunk)
+        data = self._chunk
         compressed = _compress(data, self.compression)
-        chunk = Chunk(message_start_time=self._chunk_start,
-                      message_end_time=self._chunk_end, uncompressed_size=len(data),
-                      uncompressed_crc=zlib.crc32(data), compression=self.compression,
-                      data=compressed)
+        comp = self.compression.encode()
+        body = 8 + 8 + 8 + 4 + 4 + len(comp) + 8 + len(compressed)
+        head = _CHUNK_HEAD.pack(Opcode.CHUNK, body, self._chunk_start, self._chunk_end,
+                                len(data), zlib.crc32(data), len(comp)) + comp + \
+            struct.pack('<Q', len(compressed))
         start = self.committed.offset
-        out = bytearray(self._record(chunk))
-        chunk_length = len(out)
+        chunk_length = len(head) + len(compressed)
+        indexes = bytearray()
         offsets: dict[int, int] = {}
         counts: dict[int, int] = {}
         for cid, idx in self._index.items():
-            offsets[cid] = start + len(out)
-            body = idx.tobytes() if sys.byteorder == 'little' else _swapped(idx)
-            out += _INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + len(body), cid, len(body))
-            out += body
+            offsets[cid] = start + chunk_length + len(indexes)
+            records = idx.tobytes() if sys.byteorder == 'little' else _swapped(idx)
+            indexes += _INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + len(records), cid,
+                                        len(records))
+            indexes += records
             counts[cid] = len(idx) // 2
-        self._write(out)
+        self._write(head)
+        self._write(compressed)
+        self._write(indexes)
         self._f.flush()
+        del compressed
         index = self._record(_chunk_index(
             self._chunk_start, self._chunk_end, start, chunk_length, offsets,
-            len(out) - chunk_length, self.compression, len(compressed), len(data)))
+            len(indexes), self.compression, body - (8 + 8 + 8 + 4 + 4 + len(comp) + 8),
+            len(data)))
         c = self.committed
         if not c.message_count:
             c.start = self._chunk_start
@@ -193,7 +207,7 @@ class McapFile:
         c.chunk_count += 1
         for cid, n in counts.items():
             c.channel_counts[cid] = c.channel_counts.get(cid, 0) + n
-        c.offset = start + len(out)
+        c.offset = start + chunk_length + len(indexes)
         self._chunk_indexes += index
         self._reset_chunk()
 
@@ -287,8 +301,15 @@ class McapFile:
         end = self._record(DataEnd(data_section_crc=0))
         minimal = end + self._record(Footer(summary_start=0, summary_offset_start=0,
                                             summary_crc=0)) + MAGIC
-        attempts = (('with summary', lambda: end + self._summary(
-            self.committed.offset + len(end))), ('without summary', lambda: minimal))
+
+        def with_summary() -> bytes:
+            return end + self._summary(self.committed.offset + len(end))
+
+        def without_summary() -> bytes:
+            return minimal
+
+        attempts: tuple[tuple[str, Callable[[], bytes]], ...] = (
+            ('with summary', with_summary), ('without summary', without_summary))
         for what, build in attempts:
             try:
                 self._truncate()

@@ -43,6 +43,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import try_shutdown
 from rosgraph_msgs.msg import Clock
 
 from .errors import BagError
@@ -475,7 +476,7 @@ def main(args: list[str] | None = None) -> int:
         except (BagError, rclpy.exceptions.InvalidParameterValueException,
                 rclpy.exceptions.InvalidParameterTypeException) as exc:
             print(f'[auv_dive_player] error: {exc}', file=sys.stderr, flush=True)
-            rclpy.try_shutdown()
+            try_shutdown()
             return 2
         try:
             node.play()
@@ -483,7 +484,7 @@ def main(args: list[str] | None = None) -> int:
             pass
         finally:
             node.destroy_node()
-            rclpy.try_shutdown()
+            try_shutdown()
     return 0
 
 

@@ -79,11 +79,15 @@ class ScanResult:
     offsets: list[int] = field(default_factory=list)
 
 
+_RECORD_CLASSES: dict[int, Any] = {
+    Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+    Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment,
+    Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}
+
+
 def _parse(opcode: int, body: bytes) -> Any:
     stream = ReadDataStream(BytesIO(body))
-    cls = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
-           Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment,
-           Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}.get(opcode)
+    cls = _RECORD_CLASSES.get(opcode)
     if opcode == Opcode.MESSAGE:
         return Message.read(stream, len(body))
     return cls.read(stream) if cls is not None else None
@@ -127,9 +131,11 @@ def _chunk_records(chunk: Chunk) -> list[Any]:
 def _decompress(chunk: Chunk) -> bytes:
     if chunk.compression == 'zstd':
         import zstandard
-        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
+        out: bytes = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+        return out
     import lz4.frame
-    return lz4.frame.decompress(chunk.data)
+    data: bytes = lz4.frame.decompress(chunk.data)
+    return data
 
 
 # A record head whose opcode may start the data section after damage, with a length

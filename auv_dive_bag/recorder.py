@@ -26,6 +26,7 @@ exits 1 with a one-line message. A start that fails leaves no bag directory behi
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import socket
 import sys
@@ -33,7 +34,7 @@ import tempfile
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, cast
 
 import signal
 
@@ -42,13 +43,15 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import (IntegerRange, FloatingPointRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.utilities import try_shutdown
 
 from auv_dive_ros import conversions as cv
 from auv_dive_ros.contract import ALL_TOPICS as RUN_TOPICS
@@ -100,6 +103,15 @@ def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
                     liveliness=name(qos.liveliness),
                     liveliness_lease_ns=qos.liveliness_lease_duration.nanoseconds,
                     avoid_ros_namespace_conventions=qos.avoid_ros_namespace_conventions)
+
+
+def with_info(callback: Callable[[bytes, Any], None]) -> Callable[[bytes], None]:
+    """Type a (message, MessageInfo) callback for create_subscription.
+
+    rclpy passes the MessageInfo to a callback that takes two arguments; its type hints
+    only know the one-argument form.
+    """
+    return cast('Callable[[bytes], None]', callback)
 
 
 def _desc(text: str, **kw: Any) -> ParameterDescriptor:
@@ -235,8 +247,8 @@ class Recorder(Node):
                 # the periods' clock is needed even when /clock itself is not recorded
                 self._clock_only = self.create_subscription(
                     message_class('rosgraph_msgs/msg/Clock'), self.clock_topic,
-                    self._on_clock_only, QoSProfile(depth=self.queue_depth,
-                                                    reliability=ReliabilityPolicy.RELIABLE),
+                    with_info(self._on_clock_only),
+                    QoSProfile(depth=self.queue_depth, reliability=ReliabilityPolicy.RELIABLE),
                     raw=True)
         for topic, msgtype in self._wanted.items():
             if msgtype and topic not in self.exclude:
@@ -375,7 +387,8 @@ class Recorder(Node):
             self.destroy_subscription(old[0])
         holder: list[Any] = []
         sub = self.create_subscription(message_class(msgtype), topic,
-                                       self._callback(topic, msgtype, holder), qos, raw=True)
+                                       with_info(self._callback(topic, msgtype, holder)), qos,
+                                       raw=True)
         holder.append(sub)
         self._subs[topic] = (sub, msgtype, qos.reliability, qos.durability)
 
@@ -472,6 +485,22 @@ class Recorder(Node):
               flush=True)
 
 
+def fixed_mmap_threshold(size: int = 256 * 1024) -> bool:
+    """Serve allocations of ``size`` bytes and more by mmap (glibc), returned at free.
+
+    glibc raises its mmap threshold each time a large mmapped block is freed, after
+    which the recorder's ~1 MB chunk buffers come from the heap and fragment it: the
+    process grows slowly over hours. A fixed threshold (``mallopt(M_MMAP_THRESHOLD)``
+    turns the adjustment off) keeps every chunk buffer in its own mapping. Returns
+    whether it was set (False off glibc).
+    """
+    try:
+        libc = ctypes.CDLL('libc.so.6')
+        return bool(libc.mallopt(-3, size))     # M_MMAP_THRESHOLD
+    except (OSError, AttributeError):
+        return False
+
+
 def lower_priority(nice: int) -> int:
     """
     Raise the niceness of every thread of this process to at least ``nice`` (0..19).
@@ -497,14 +526,18 @@ def lower_priority(nice: int) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the recorder until SIGINT/SIGTERM; return 0, 2 on a start-up error, 1 on a
-    write error (disk full, file-size limit: the bag keeps what was complete)."""
+    """Run the recorder until SIGINT/SIGTERM; return the exit status.
+
+    0, 2 on a start-up error, 1 on a write error (disk full, file-size limit: the bag
+    keeps what was complete).
+    """
     with tempfile.TemporaryDirectory(prefix='auv_dive_recorder_') as tmpdir:
         use_fast_heartbeat(tmpdir)      # the ERROR status is acknowledged before exit
         return _run(args)
 
 
 def _run(args: list[str] | None) -> int:
+    fixed_mmap_threshold()
     if hasattr(signal, 'SIGXFSZ'):
         # past RLIMIT_FSIZE a write fails with EFBIG instead of killing the process
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -514,7 +547,7 @@ def _run(args: list[str] | None) -> int:
     except (BagError, rclpy.exceptions.InvalidParameterValueException,
             rclpy.exceptions.InvalidParameterTypeException) as exc:
         print(f'[auv_dive_recorder] error: {exc}', file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
+        try_shutdown()
         return 2
     # SingleThreadedExecutor: this Jazzy wheel's EventsExecutor cannot pass MessageInfo
     # (SystemError) and spins at 100 % CPU without delivering once a timer exists.
@@ -534,7 +567,7 @@ def _run(args: list[str] | None) -> int:
         except BagWriteError:
             code = 1
         node.destroy_node()
-        rclpy.try_shutdown()
+        try_shutdown()
     if code:
         print(f'[auv_dive_recorder] error: {node.failure}', file=sys.stderr, flush=True)
     return code

@@ -331,5 +331,5 @@ def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] |
                          'stream (states lost or not recorded)')
         notes.extend(_completeness_notes(label, log))
     table = '\n'.join([format_table(results)] + notes)
-    plots = plot_all(logs, out_dir) if out_dir is not None else []
+    plots = plot_all(logs, Path(out_dir)) if out_dir is not None else []
     return table, plots

@@ -53,16 +53,16 @@ class InlineBackend:
 
     n_workers = 1
 
-    def submit(self, fn: Callable[..., Any], arg: Any) -> cf.Future:
+    def submit(self, fn: Callable[..., Any], arg: Any) -> cf.Future[Any]:
         """Run the job now; return a finished future."""
-        fut: cf.Future = cf.Future()
+        fut: cf.Future[Any] = cf.Future()
         try:
             fut.set_result(fn(arg))
         except Exception as exc:  # noqa: BLE001 - delivered through the future
             fut.set_exception(exc)
         return fut
 
-    def wait_first(self, futures: Sequence[cf.Future]) -> list[cf.Future]:
+    def wait_first(self, futures: Sequence[cf.Future[Any]]) -> list[cf.Future[Any]]:
         """Every job is already done."""
         return list(futures)
 
@@ -98,11 +98,11 @@ class LocalBackend:
         return cf.ProcessPoolExecutor(max_workers=self.n_workers, mp_context=self._ctx,
                                       initializer=_worker_init, initargs=(os.getpid(),))
 
-    def submit(self, fn: Callable[..., Any], arg: Any) -> cf.Future:
+    def submit(self, fn: Callable[..., Any], arg: Any) -> cf.Future[Any]:
         """Submit one job."""
         return self._pool.submit(fn, arg)
 
-    def wait_first(self, futures: Sequence[cf.Future]) -> list[cf.Future]:
+    def wait_first(self, futures: Sequence[cf.Future[Any]]) -> list[cf.Future[Any]]:
         """Block until at least one future is done; return the done ones."""
         done, _ = cf.wait(futures, return_when=cf.FIRST_COMPLETED)
         return list(done)
@@ -185,7 +185,7 @@ class DaskBackend:
     def is_crash(exc: BaseException) -> bool:
         """Tell whether workers died running the job (Dask already retried it)."""
         from distributed import KilledWorker
-        from distributed.comm import CommClosedError
+        from distributed.comm.core import CommClosedError
         return isinstance(exc, (KilledWorker, CommClosedError))
 
     def recover(self) -> None:

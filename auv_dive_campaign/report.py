@@ -99,7 +99,7 @@ def build_report(table: Any, controllers: list[str] | None = None) -> Report:
     samples: dict[str, dict[str, np.ndarray]] = {c: {} for c in controllers}
     div_rate: dict[str, float] = {}
     # per controller, per paired draw (in draw order) -> row index
-    rows = {c: {} for c in controllers}
+    rows: dict[str, dict[Any, int]] = {c: {} for c in controllers}
     for i, (c, d) in enumerate(zip(ctrl, draw)):
         if c in rows and d in paired_set:
             rows[c][d] = i
@@ -212,7 +212,8 @@ def plot(rep: Report, path: str | Path) -> Path:
         ax.set_xticklabels(labels, fontsize=8)
         ax.set_title(label)
         ax.grid(True, axis='y', alpha=0.3)
-        flat = np.concatenate([d for d in data if d.size]) if any(d.size for d in data) else []
+        flat: np.ndarray = np.concatenate([d for d in data if d.size]) \
+            if any(d.size for d in data) else np.zeros(0)
         if len(flat) and np.min(flat) > 0 and np.max(flat) / np.min(flat) > 100:
             ax.set_yscale('log')
     fig.suptitle(f'{rep.n_paired} paired draws (diverged runs not drawn)')

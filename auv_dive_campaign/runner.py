@@ -199,7 +199,7 @@ def default_batch_size(n_runs: int, n_workers: int, n_controllers: int,
 
 def _batches(spec: CampaignSpec, size: int, done: set[int],
              limit: int | None) -> Iterator[list[RunTask]]:
-    """The batches still to run, lazily: aligned ranges of ``size`` runs minus ``done``.
+    """Yield the batches still to run, lazily: aligned ranges of ``size`` runs minus ``done``.
 
     With ``limit``, stop after the batch that brings the new runs to ``limit`` or more.
     """

@@ -115,7 +115,8 @@ def _arrays(tasks: Sequence[Any], params: Sequence[dict[str, Any]]) -> list[np.n
 def run(task: Any) -> Any:
     """Run one synthetic loop; return a `RunOutcome`."""
     p, _, noise = _setup(task)
-    return _outcomes([task], _simulate(*_arrays([task], [p]), noise[None, :]))[0]
+    kp, kd, b, c, d, e0, u_max = _arrays([task], [p])
+    return _outcomes([task], _simulate(kp, kd, b, c, d, e0, u_max, noise[None, :]))[0]
 
 
 def run_batched(tasks: Sequence[Any]) -> list[Any]:
@@ -126,7 +127,8 @@ def run_batched(tasks: Sequence[Any]) -> list[Any]:
         msg = 'batched synthetic runs need one duration'
         raise ValueError(msg)
     noise = np.stack([s[2] for s in setups])
-    return _outcomes(tasks, _simulate(*_arrays(tasks, [s[0] for s in setups]), noise))
+    kp, kd, b, c, d, e0, u_max = _arrays(tasks, [s[0] for s in setups])
+    return _outcomes(tasks, _simulate(kp, kd, b, c, d, e0, u_max, noise))
 
 
 run_batched.batched = True  # type: ignore[attr-defined]

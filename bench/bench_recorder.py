@@ -287,14 +287,20 @@ def bench_rss(tmp: Path, env: dict[str, str], seconds: float, rate: float) -> No
             break
     rec.send_signal(signal.SIGINT)
     rec.wait(60)
+    sent = int(out.read_text().split()[0]) if out.exists() else 0
     pts = [(t, r) for t, r in samples if t > 20.0]     # after start-up and discovery
-    if len(pts) >= 3:
+    if len(pts) >= 6:
         import numpy as np
         t, r = np.array(pts, dtype=float).T
         slope = np.polyfit(t, r, 1)[0]
-        print(f'recorder RSS: {r[0] / 1e6:.1f} -> {r[-1] / 1e6:.1f} MB over '
-              f'{t[-1] - t[0]:.0f} s at {rate:.0f} msg/s; slope {slope / 1e3:.2f} kB/s '
-              f'({slope * 3600 / 1e6:.1f} MB/h)')
+        half = t >= t[0] + (t[-1] - t[0]) / 2
+        slope2 = np.polyfit(t[half], r[half], 1)[0]
+        quarters = ', '.join(f'{r[min(len(r) - 1, int(q * (len(r) - 1)))] / 1e6:.1f}'
+                             for q in (0.0, 0.25, 0.5, 0.75, 1.0))
+        print(f'recorder RSS over {t[-1] - t[0]:.0f} s at {rate:.0f} msg/s ({sent} '
+              f'messages): {quarters} MB at 0/25/50/75/100 %; slope {slope / 1e3:.2f} kB/s '
+              f'({slope * 3600 / 1e6:.1f} MB/h), second half {slope2 / 1e3:.2f} kB/s '
+              f'({slope2 * 3600 / 1e6:.1f} MB/h); load {os.getloadavg()[0]:.1f}')
 
 
 def main() -> None:
