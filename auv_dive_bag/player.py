@@ -268,6 +268,7 @@ class Player(Node):
             if self.publish_clock else None
         self._wait(float(self.get_parameter('wait_for_subscribers').value))
         self.published = 0
+        self.clock_published = 0   # player-made /clock messages (not from the bag)
         self._last_clock_ns = 0
         self._matched: dict[str, int] = {}
         self.span = 0.0           # wall time from the first to the last message, s
@@ -359,6 +360,7 @@ class Player(Node):
         self._last_clock_ns = bag_ns
         self.clock_pub.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000,
                                                 nanosec=bag_ns % 1_000_000_000)))
+        self.clock_published += 1
 
     # -- playback -------------------------------------------------------------------------
     def play_once(self) -> int:
@@ -436,6 +438,7 @@ class Player(Node):
         if self.report_file:
             report = {'bag': str(self.bag.path), 'rate': self.rate,
                       'wait_for_ack': self.wait_for_ack, 'published': self.published,
+                      'clock_published': self.clock_published,
                       'span_s': self.span, 'recorded_span_s': self.recorded_span,
                       'max_late_s': self.max_late,
                       'topics': {t: st.as_dict() for t, st in self.stats.items()}}

@@ -52,14 +52,19 @@ class Proc:
         except subprocess.TimeoutExpired:
             self.popen.kill()
             rc = self.popen.wait(5)
-        self._thread.join(5)
+        self._join()
         return rc
 
     def wait(self, timeout: float = 60.0) -> int:
         """Wait for a normal exit."""
         rc = self.popen.wait(timeout)
-        self._thread.join(5)
+        self._join()
         return rc
+
+    def _join(self) -> None:
+        self._thread.join(5)
+        if not self._thread.is_alive() and self.popen.stdout is not None:
+            self.popen.stdout.close()
 
 
 def recorder(env: dict[str, str], output: Path, *params: str,
@@ -158,3 +163,18 @@ class StatusProbe:
 def values(status) -> dict[str, str]:
     """A DiagnosticStatus's key/values as a dict."""
     return {kv.key: kv.value for kv in status.values}
+
+
+def wait_recorded(rec: Proc, n: int, timeout: float = 60.0) -> None:
+    """Wait until recorder ``rec`` holds ``n`` messages (its health status says so).
+
+    Held messages (log_time sim, waiting for their period's clock) count: the recorder
+    writes them at the latest when it closes the bag.
+    """
+    def done(s) -> bool:
+        v = values(s)
+        return s.hardware_id.endswith(f'/{rec.popen.pid}') and \
+            int(v['messages']) + int(v['held']) >= n
+
+    with StatusProbe() as probe:
+        probe.wait_for(done, f'with {n} messages', timeout)

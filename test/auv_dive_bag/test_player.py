@@ -48,19 +48,28 @@ def first_bag(ros_env: dict, tmp_path: Path) -> Path:
     pub = rosproc.publisher(ros_env, tmp_path / 'sent.json', '--rate', '100',
                             '--duration', '1.5')
     assert pub.wait(60) == 0
-    time.sleep(0.8)
+    rosproc.wait_recorded(rec, sum(len(v) for v in rosproc.sent(tmp_path / 'sent.json')
+                                   .values()))
     assert rec.stop(signal.SIGINT) == 0
     return bag
 
 
-def _replay(ros_env: dict, src: Path, dst: Path, *params: str) -> None:
+def _replay(ros_env: dict, src: Path, dst: Path, *params: str) -> dict:
+    """Play ``src`` to a recorder of every topic writing ``dst``; return the report."""
+    import json
+
     rec = rosproc.recorder(ros_env, dst, 'all_topics:=true',
                            "exclude:=['/rosout', '/parameter_events']")
     rec.wait_for('recording')
+    if not any(p.startswith('report_file:=') for p in params):
+        params = (*params, f'report_file:={dst}.report.json')
+    report_file = next(p for p in params if p.startswith('report_file:='))[13:]
     play = rosproc.player(ros_env, src, 'wait_for_subscribers:=10.0', *params)
     assert play.wait(60) == 0, play.output
-    time.sleep(0.8)
+    report = json.loads(Path(report_file).read_text())
+    rosproc.wait_recorded(rec, report['published'] + report['clock_published'])
     assert rec.stop(signal.SIGINT) == 0, rec.output
+    return report
 
 
 def test_round_trip_same_messages_order_and_stamps(ros_env: dict, tmp_path: Path,

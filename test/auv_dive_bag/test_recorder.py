@@ -60,9 +60,12 @@ def _record(ros_env: dict, tmp_path: Path, rate: float, duration: float, sig: in
     pub = rosproc.publisher(ros_env, tmp_path / 'sent.json', '--rate', str(rate),
                             '--duration', str(duration))
     assert pub.wait(60) == 0, pub.output
-    time.sleep(1.0)  # let the recorder take what is still queued
+    sent = rosproc.sent(tmp_path / 'sent.json')
+    topics = next((yaml.safe_load(p[len('topics:='):]) for p in params
+                   if p.startswith('topics:=')), list(sent))
+    rosproc.wait_recorded(rec, sum(len(v) for t, v in sent.items() if t in topics))
     assert rec.stop(sig) == 0, rec.output
-    return bag, rosproc.sent(tmp_path / 'sent.json'), rec
+    return bag, sent, rec
 
 
 def test_run_rates_every_message_recorded_sigint(ros_env: dict, tmp_path: Path,
@@ -97,7 +100,7 @@ def test_sigkill_then_recover_loses_at_most_the_flush_interval(ros_env: dict,
     pub = rosproc.publisher(ros_env, tmp_path / 'sent.json', '--rate', '100',
                             '--duration', '4', '--topics', 'odom,cmd/pitch_torque')
     rec.wait_for('recording')
-    time.sleep(4.0)  # publisher is mid-run (it needs ~1-2 s to start)
+    rosproc.wait_recorded(rec, 300)     # publisher is mid-run (800 messages in all)
     killed_at = time.time_ns()
     rec.stop(signal.SIGKILL)
     assert pub.wait(60) == 0
@@ -149,9 +152,9 @@ def test_all_topics_discovered_best_effort_and_run_config(ros_env: dict, tmp_pat
                             '1', '--topics', 'odom,controller/internals', '--best-effort',
                             '--depth', '50')
     assert pub.wait(60) == 0
-    time.sleep(1.0)
-    assert rec.stop(signal.SIGINT) == 0
     sent = rosproc.sent(tmp_path / 'sent.json')
+    rosproc.wait_recorded(rec, sum(len(v) for v in sent.values()))
+    assert rec.stop(signal.SIGINT) == 0
     with warnings.catch_warnings():
         warnings.simplefilter('error')
         b = open_bag(bag)

@@ -39,9 +39,9 @@ def test_lockstep_bag_is_on_sim_time(ros_env: dict, tmp_path: Path) -> None:
     pub = rosproc.publisher(ros_env, tmp_path / 'sent.json', '--rate', '1000',
                             '--duration', '1.0', '--lockstep', str(dt))
     assert pub.wait(60) == 0, pub.output
-    time.sleep(1.0)
-    assert rec.stop(signal.SIGINT) == 0, rec.output
     sent = rosproc.sent(tmp_path / 'sent.json')
+    rosproc.wait_recorded(rec, sum(len(v) for v in sent.values()))
+    assert rec.stop(signal.SIGINT) == 0, rec.output
     b = open_bag(bag, strict=True)
     for topic in ('odom', 'clock', 'cmd/pitch_torque', 'controller/internals',
                   'diagnostics'):
@@ -63,7 +63,7 @@ def test_receive_time_without_lockstep(ros_env: dict, tmp_path: Path) -> None:
     pub = rosproc.publisher(ros_env, tmp_path / 'sent.json', '--rate', '100',
                             '--duration', '0.5', '--topics', 'odom')
     assert pub.wait(60) == 0
-    time.sleep(0.5)
+    rosproc.wait_recorded(rec, 50)
     assert rec.stop(signal.SIGINT) == 0
     log = [raw.log_time for raw in open_bag(bag).messages(['odom'])]
     assert len(log) == 50 and all(t0 < t < time.time_ns() for t in log)
@@ -82,10 +82,10 @@ def test_one_qos_truth_when_a_publisher_leaves(ros_env: dict, tmp_path: Path) ->
     short = rosproc.publisher(ros_env, tmp_path / 'b.json', '--duration', '0.5',
                               '--topics', 'diagnostics', *common)
     assert short.wait(60) == 0 and long.wait(60) == 0
-    time.sleep(1.0)
-    assert rec.stop(signal.SIGINT) == 0, rec.output
     n_diag = len(rosproc.sent(tmp_path / 'a.json')['diagnostics']) + len(
         rosproc.sent(tmp_path / 'b.json')['diagnostics'])
+    rosproc.wait_recorded(rec, n_diag + 150)
+    assert rec.stop(signal.SIGINT) == 0, rec.output
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     in_yaml = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
                for t in meta['topics_with_message_count']}
