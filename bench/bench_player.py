@@ -29,6 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 def subscribe(bag: str, depth: int, out: str) -> None:
     """Child mode: count what reliable depth-``depth`` subscriptions receive, per topic."""
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -57,8 +58,8 @@ def subscribe(bag: str, depth: int, out: str) -> None:
                 Path(out + '.tmp').write_text(json.dumps(counts))
                 os.replace(out + '.tmp', out)
                 last_write = time.monotonic()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError):
+        pass        # SIGINT; RCLError: the context was shut down while waiting
     finally:
         Path(out + '.tmp').write_text(json.dumps(counts))
         os.replace(out + '.tmp', out)

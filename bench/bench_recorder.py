@@ -109,10 +109,11 @@ def wait_written(bag: Path, quiet: float = 1.5, timeout: float = 120.0) -> None:
 
 def bench_rate(rate: float, seconds: float, tmp: Path, env: dict[str, str],
                publishers: int = 1, raw: bool = True, module: str = 'auv_dive_bag.recorder'
-               ) -> tuple[int, int, float, bool]:
-    """Record one run of ``publishers`` processes; return (sent, recorded, rate, in order).
+               ) -> tuple[int, int, float, bool, float]:
+    """Record one run of ``publishers`` processes.
 
-    In order: each publisher's messages are recorded in the order it published them.
+    Returns (sent, recorded, achieved rate, in order, recorder CPU s per message); in
+    order: each publisher's messages are recorded in the order it published them.
     """
     from auv_dive_bag.reader import open_bag
 
@@ -126,9 +127,17 @@ def bench_rate(rate: float, seconds: float, tmp: Path, env: dict[str, str],
                               str(seconds), str(out), '--first', str(i), '--step',
                               str(publishers)] + ([] if raw else ['--typed']), env=env)
             for i, out in enumerate(outs)]
-    for p in pubs:
-        p.wait(600)
+    import psutil
+    proc = psutil.Process(rec.pid)
+    cpu0 = None
+    while any(p.poll() is None for p in pubs):
+        if cpu0 is None and bag.is_dir():
+            t = proc.cpu_times()            # after start-up, before the first message
+            cpu0 = t.user + t.system
+        time.sleep(0.05)
     wait_written(bag)
+    t = proc.cpu_times()
+    cpu = t.user + t.system - (cpu0 or 0.0)
     rec.send_signal(signal.SIGINT)
     rec.wait(120)
     sent, elapsed = 0, 0.0
@@ -147,7 +156,7 @@ def bench_rate(rate: float, seconds: float, tmp: Path, env: dict[str, str],
         missing = sorted(set(range(sent)) - set(xs))
         print(f'  missing {len(missing)}: {missing[:5]} ... {missing[-5:]}', flush=True)
     shutil.rmtree(bag, ignore_errors=True)
-    return sent, len(xs), sent / elapsed, in_order
+    return sent, len(xs), sent / elapsed, in_order, cpu / max(1, len(xs))
 
 
 def bench_writer(tmp: Path, n: int = 200_000) -> None:
@@ -351,14 +360,15 @@ def main() -> None:
             ok = 0
             for _ in range(args.repeat):
                 load = os.getloadavg()[0]
-                sent, got, achieved, ordered = bench_rate(
+                sent, got, achieved, ordered, cpu = bench_rate(
                     rate, args.seconds, tmp, env, args.publishers, not args.typed,
                     args.recorder)
                 lost = sent - got
                 print(f'recorder: target {rate:>7.0f} msg/s, published {achieved:>7.0f} '
                       f'msg/s by {args.publishers} publisher(s) '
                       f'({"typed" if args.typed else "CDR bytes"}), {sent} sent, {got} '
-                      f'recorded, lost {lost}, in order: {ordered}; load {load:.1f}',
+                      f'recorded, lost {lost}, in order: {ordered}; recorder CPU '
+                      f'{cpu * 1e6:.1f} us/msg; load {load:.1f}',
                       flush=True)
                 if lost == 0 and ordered:
                     ok += 1

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -58,8 +59,8 @@ def main() -> None:
             if time.monotonic() - last > 0.1:
                 _write(out, counts)
                 last = time.monotonic()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError):
+        pass        # SIGINT; RCLError: the context was shut down while waiting
     finally:
         _write(out, counts)
         node.destroy_node()
