@@ -1,13 +1,23 @@
-"""Benchmark: recorder throughput (no loss) and offline replay/report speed.
+"""Benchmark: recorder throughput (no loss), memory, writer speed, offline replay/report.
 
 Prints:
-- recorder: Odometry messages per second sustained with zero loss, publisher in another
-  process (reliable, keep-last 10000), recorder = ``python -m auv_dive_bag.recorder``;
-  each rate runs for --seconds s; loss = published - recorded (and content checked).
+- writer: MCAP write speed per CPU second, the bag writer (own MCAP writer) against the
+  ``mcap`` package's Writer.
+- recorder: Odometry messages per second sustained with zero loss, ``--publishers``
+  processes (reliable, keep-last 10000; CDR bytes, or ``--typed`` Odometry objects),
+  recorder = ``python -m auv_dive_bag.recorder``; each rate runs for --seconds s
+  (``--repeat`` times); loss = published - recorded (content and order checked); the
+  recorder's CPU time per message.
+- rss: the recorder's RSS over a long recording (values at 0/25/50/75/100 %, slope
+  overall and over the second half).
+- recover: recovery of a 240k-message bag with one corrupt chunk.
 - controller replay and report from a bag: simulated seconds per wall second.
 
-Targets: >= 10,000 msg/s recorded with zero loss; controller replay >= 100x real time.
-Run: python bench/bench_recorder.py [--rates 5000,10000,15000,20000] [--seconds 3]
+Targets: >= 20,000 msg/s recorded with zero loss; bounded RSS; recovery < 10 s;
+controller replay >= 300x real time.
+Run: python bench/bench_recorder.py [--only writer,recorder,offline,recover,rss]
+     [--rates 5000,10000,15000,20000] [--seconds 3] [--repeat 3]
+     [--rss-seconds 1500 --rss-rate 2000]
 """
 from __future__ import annotations
 
