@@ -102,7 +102,12 @@ def main() -> None:
         Path(args.barrier, str(os.getpid())).touch()
         while len(os.listdir(args.barrier)) < args.peers:
             time.sleep(0.02)
-        time.sleep(1.0)  # every peer discovered by the recorder before the first sample
+        # every peer's publishers known here (the recorder discovers them alike) ...
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and any(node.count_publishers(t) < args.peers
+                                             for t in names if t == 'diagnostics'):
+            time.sleep(0.02)
+        time.sleep(1.0)  # ... and by the recorder before the first sample
     dt = 1.0 / args.rate
     sim_dt = args.lockstep
     order = names
