@@ -21,6 +21,7 @@ from typing import Any, Iterable, Iterator, NamedTuple
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
+from mcap.reader import make_reader
 from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Message,
                           Metadata, Schema)
 from mcap.stream_reader import breakup_chunk
@@ -130,10 +131,10 @@ def _chunk_records(chunk: Chunk) -> list[Any]:
 
 def _decompress(chunk: Chunk) -> bytes:
     if chunk.compression == 'zstd':
-        import zstandard
+        import zstandard    # lazy: the codec of the chunks at hand only
         out: bytes = zstandard.decompress(chunk.data, chunk.uncompressed_size)
         return out
-    import lz4.frame
+    import lz4.frame        # lazy, as above
     data: bytes = lz4.frame.decompress(chunk.data)
     return data
 
@@ -277,8 +278,6 @@ def iter_records(path: Path, result: ScanResult, resync: bool = True) -> Iterato
 
 def summary_scan(path: Path) -> ScanResult | None:
     """Read a finished MCAP's summary (no data pass); None if it has no usable one."""
-    from mcap.reader import make_reader
-
     size = path.stat().st_size
     if size < 8 + 37:
         return None

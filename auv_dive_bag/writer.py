@@ -25,9 +25,11 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import subprocess
 import time
 from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -86,7 +88,6 @@ def git_describe(path: Path | None = None) -> str:
 
 def package_version() -> str:
     """Return the installed auv_dive version or 'unknown'."""
-    from importlib.metadata import PackageNotFoundError, version
     try:
         return version('auv_dive')
     except PackageNotFoundError:
@@ -285,7 +286,6 @@ class BagWriter:
 
     def discard(self) -> None:
         """Remove the bag directory this writer created (a start that failed)."""
-        import shutil
         self._closed = True
         f = getattr(self, '_file', None)
         if f is not None:
