@@ -177,4 +177,9 @@ def wait_recorded(rec: Proc, n: int, timeout: float = 60.0) -> None:
             int(v['messages']) + int(v['held']) >= n
 
     with StatusProbe() as probe:
-        probe.wait_for(done, f'with {n} messages', timeout)
+        try:
+            probe.wait_for(done, f'with {n} messages', timeout)
+        except AssertionError as exc:
+            rec.stop(signal.SIGINT)     # leave nothing running; say what it had
+            msg = f'{exc}\nrecorder output:\n{rec.output}'
+            raise AssertionError(msg) from None
