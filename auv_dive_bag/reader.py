@@ -9,6 +9,7 @@ Scanning never seeks past the end and never waits for data, so it cannot hang.
 from __future__ import annotations
 
 import os
+import re
 import struct
 import warnings
 import zlib
@@ -20,6 +21,7 @@ from typing import Any, Iterable, Iterator, NamedTuple
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
+from mcap.reader import make_reader
 from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Message,
                           Metadata, Schema)
 from mcap.stream_reader import breakup_chunk
@@ -29,6 +31,7 @@ from .msgdefs import deserialize, register_schema, typestore
 from .writer import RUN_CONFIG_RECORD
 
 MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
+MAX_METADATA_BYTES = 16 * 1024 * 1024   # a metadata.yaml is a few kB; refuse absurd ones
 _RECORD_HEAD = struct.Struct('<BQ')
 
 
@@ -71,13 +74,21 @@ class ScanResult:
     finished: bool = False
     good_offset: int = 0        # bytes up to the last complete record of the data section
     problem: str | None = None  # why scanning stopped early (None: complete file)
+    #: damaged byte ranges skipped (start, end, reason); end = where reading resumed
+    damaged: list[tuple[int, int, str]] = field(default_factory=list)
+    #: record offsets known from the summary (chunks, metadata, attachments, DataEnd)
+    offsets: list[int] = field(default_factory=list)
+
+
+_RECORD_CLASSES: dict[int, Any] = {
+    Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+    Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment,
+    Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}
 
 
 def _parse(opcode: int, body: bytes) -> Any:
     stream = ReadDataStream(BytesIO(body))
-    cls = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
-           Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata, Opcode.ATTACHMENT: Attachment,
-           Opcode.DATA_END: DataEnd, Opcode.FOOTER: Footer}.get(opcode)
+    cls = _RECORD_CLASSES.get(opcode)
     if opcode == Opcode.MESSAGE:
         return Message.read(stream, len(body))
     return cls.read(stream) if cls is not None else None
@@ -120,22 +131,91 @@ def _chunk_records(chunk: Chunk) -> list[Any]:
 
 def _decompress(chunk: Chunk) -> bytes:
     if chunk.compression == 'zstd':
-        import zstandard
-        return zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    import lz4.frame
-    return lz4.frame.decompress(chunk.data)
+        import zstandard    # lazy: the codec of the chunks at hand only
+        out: bytes = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+        return out
+    import lz4.frame        # lazy, as above
+    data: bytes = lz4.frame.decompress(chunk.data)
+    return data
 
 
-def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
+# A record head whose opcode may start the data section after damage, with a length
+# below 2**40 (the top three length bytes zero); zero-width, so candidates may overlap.
+_CANDIDATE = re.compile(rb'(?=[\x06\x09\x0c\x0f][\x00-\xff]{5}\x00\x00\x00)')
+_RESYNC_OPCODES = (Opcode.CHUNK, Opcode.ATTACHMENT, Opcode.METADATA, Opcode.DATA_END)
+_SCAN_BLOCK = 4 * 1024 * 1024
+
+
+def _read_record(f: Any, offset: int, size: int) -> tuple[int, Any, list[Any] | None]:
+    """Parse the record at ``offset``: (length, record, chunk records or None).
+
+    Raises:
+        ValueError: cut off, corrupt, or a chunk whose CRC does not match.
+    """
+    f.seek(offset)
+    head = f.read(9)
+    if len(head) < 9:
+        msg = f'file ends at byte {size} inside a record head'
+        raise EOFError(msg)
+    opcode, length = _RECORD_HEAD.unpack(head)
+    if length > size - offset - 9:
+        msg = (f'record (opcode 0x{opcode:02x}, {length} bytes) at byte {offset} is cut '
+               f'off: file ends at byte {size}')
+        raise EOFError(msg)
+    body = f.read(length)
+    record = _parse(opcode, body)
+    inner = _chunk_records(record) if isinstance(record, Chunk) else None
+    if isinstance(record, DataEnd) and length != 4:
+        msg = 'DataEnd record of the wrong length'
+        raise ValueError(msg)
+    return length, record, inner
+
+
+def _resync(f: Any, size: int, start: int, known: list[int]) -> int | None:
+    """Offset of the next intact record at or after ``start`` (None: none left).
+
+    With the summary's record offsets (``known``) the next one that parses is taken;
+    without, the file is scanned for a chunk (CRC-checked), attachment, metadata or
+    DataEnd record that parses completely.
+    """
+    def valid(p: int) -> bool:
+        try:
+            _, rec, _ = _read_record(f, p, size)
+        except Exception:  # noqa: BLE001 - any failure: not a record start
+            return False
+        return isinstance(rec, (Chunk, Attachment, Metadata, DataEnd))
+
+    if known:
+        return next((p for p in known if p >= start and valid(p)), None)
+    pos = start
+    while pos < size:
+        f.seek(pos)
+        block = f.read(_SCAN_BLOCK + 8)
+        for m in _CANDIDATE.finditer(block):
+            p = pos + m.start()
+            if p >= pos + _SCAN_BLOCK:
+                break
+            if block[m.start()] in _RESYNC_OPCODES and valid(p):
+                return p
+        pos += _SCAN_BLOCK
+    return None
+
+
+def iter_records(path: Path, result: ScanResult, resync: bool = True) -> Iterator[Any]:
     """Yield the data-section records of an MCAP file (chunks expanded) in file order.
 
-    Stops at DataEnd or at the first incomplete/corrupt record; ``result`` receives the
-    offset of the last good record and the reason (``problem``).
+    A corrupt record (bad CRC, garbage, a length past the end) is skipped: reading goes
+    on at the next intact record, found through ``result.offsets`` (the summary's
+    indexes) or by scanning, and the skipped range goes to ``result.damaged``. Reading
+    stops at DataEnd or where nothing intact follows (a truncated file); ``result``
+    receives the offset of the last good record and, if it stopped early, why
+    (``problem``). With ``resync=False`` it stops at the first corrupt record.
 
     Raises:
         BagReadError: the file is not MCAP or is cut inside its magic/header.
     """
     size = path.stat().st_size
+    known = sorted(result.offsets)
     with open(path, 'rb') as f:
         magic = f.read(8)
         if len(magic) < 8 or magic != MAGIC[:len(magic)] or size < 8:
@@ -146,31 +226,35 @@ def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
         offset = 8
         first = True
         while True:
-            head = f.read(9)
-            if len(head) < 9:
-                result.problem = (f'file ends at byte {size} before the end of the data '
-                                  f'section (unfinished or truncated bag)')
-                break
-            opcode, length = _RECORD_HEAD.unpack(head)
-            if length > size - offset - 9:
-                result.problem = (f'record (opcode 0x{opcode:02x}, {length} bytes) at byte '
-                                  f'{offset} is cut off: file ends at byte {size}')
-                break
-            body = f.read(length)
             try:
-                record = _parse(opcode, body)
-                if isinstance(record, Chunk):
-                    inner = _chunk_records(record)
-            except Exception as exc:  # corrupt record: keep the prefix
-                result.problem = f'corrupt record (opcode 0x{opcode:02x}) at byte {offset}: {exc}'
-                break
+                length, record, inner = _read_record(f, offset, size)
+            except Exception as exc:  # noqa: BLE001 - corrupt or cut record
+                if first:
+                    msg = f'{str(path)!r}: truncated inside the MCAP header ({size} bytes)'
+                    raise BagReadError(msg) from exc
+                cut = isinstance(exc, EOFError)
+                reason = str(exc) if cut else \
+                    f'corrupt record at byte {offset}: {exc}'
+                nxt = _resync(f, size, offset + 1, known) if resync else None
+                if nxt is None:
+                    result.problem = reason if cut or not resync else \
+                        f'{reason}; nothing intact after it'
+                    if cut and offset >= size - 9 and not result.damaged:
+                        result.problem = (f'file ends at byte {size} before the end of '
+                                          f'the data section (unfinished or truncated bag)')
+                    if offset < size:
+                        result.damaged.append((offset, size, reason))
+                    break
+                result.damaged.append((offset, nxt, reason))
+                offset = nxt
+                continue
             if first:
                 if not isinstance(record, Header):
                     msg = f'{str(path)!r}: first record is not an MCAP header'
                     raise BagReadError(msg)
                 first = False
             offset += 9 + length
-            if isinstance(record, Chunk):
+            if inner is not None:
                 yield from inner
             elif isinstance(record, DataEnd):
                 result.good_offset = offset
@@ -179,21 +263,21 @@ def iter_records(path: Path, result: ScanResult) -> Iterator[Any]:
             elif record is not None:
                 yield record
             result.good_offset = offset
-        if first:
-            msg = f'{str(path)!r}: truncated inside the MCAP header ({size} bytes)'
-            raise BagReadError(msg)
         if result.data_end:
             f.seek(max(0, size - 8))
             tail = f.read(8)
             result.finished = tail == MAGIC and size >= 8 + 37
             if not result.finished:
                 result.problem = f'summary/footer is incomplete (file ends at byte {size})'
+        skipped = [(a, b) for a, b, _ in result.damaged if b < size]
+        if skipped:
+            where = 'damaged, skipped ' + ', '.join(f'bytes {a}-{b}' for a, b in skipped)
+            result.problem = where if result.problem is None else \
+                f'{where}; {result.problem}'
 
 
 def summary_scan(path: Path) -> ScanResult | None:
     """Read a finished MCAP's summary (no data pass); None if it has no usable one."""
-    from mcap.reader import make_reader
-
     size = path.stat().st_size
     if size < 8 + 37:
         return None
@@ -211,6 +295,13 @@ def summary_scan(path: Path) -> ScanResult | None:
                              counts=dict(summary.statistics.channel_message_counts),
                              header=reader.get_header(), data_end=True, finished=True)
             res.metadata = list(reader.iter_metadata())
+            res.offsets = sorted(
+                [c.chunk_start_offset for c in summary.chunk_indexes]
+                + [m.offset for m in summary.metadata_indexes]
+                + [a.offset for a in summary.attachment_indexes])
+            footer = _footer(f, size)
+            if footer is not None and footer.summary_start > 13:
+                res.offsets.append(footer.summary_start - 13)     # the DataEnd record
             if res.counts:
                 res.start = summary.statistics.message_start_time
                 res.end = summary.statistics.message_end_time
@@ -218,6 +309,15 @@ def summary_scan(path: Path) -> ScanResult | None:
             return res
     except Exception:  # any inconsistency: fall back to the sequential scan
         return None
+
+
+def _footer(f: Any, size: int) -> Footer | None:
+    f.seek(size - 8 - 29)
+    raw = f.read(29)
+    if len(raw) != 29 or raw[0] != Opcode.FOOTER:
+        return None
+    rec = _parse(Opcode.FOOTER, raw[9:])
+    return rec if isinstance(rec, Footer) else None
 
 
 def scan(path: Path) -> ScanResult:
@@ -264,13 +364,87 @@ def parse_qos_text(text: str) -> list[dict[str, Any]]:
         return []
     try:
         value = yaml.safe_load(text)
-    except yaml.YAMLError:
+    except (yaml.YAMLError, RecursionError, ValueError):
         return []
-    return [dict(v) for v in value] if isinstance(value, list) else []
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        return []
+    return [dict(v) for v in value]
+
+
+def _metadata_error(meta_path: Path, what: str) -> BagReadError:
+    return BagReadError(f'{str(meta_path)!r} is not rosbag2 metadata: {what}')
+
+
+def read_metadata(meta_path: Path) -> dict[str, Any]:
+    """Read and check a metadata.yaml (untrusted input): the fields the readers use.
+
+    Raises:
+        BagReadError: not YAML, not a rosbag2_bagfile_information mapping, or a field of
+            the wrong type (one line naming the field).
+    """
+    try:
+        text = meta_path.read_text(encoding='utf8')
+    except (OSError, UnicodeDecodeError) as exc:
+        msg = f'cannot read {str(meta_path)!r}: {exc}'
+        raise BagReadError(msg) from exc
+    if len(text) > MAX_METADATA_BYTES:
+        raise _metadata_error(meta_path, f'larger than {MAX_METADATA_BYTES} bytes')
+    try:
+        doc = yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError, ValueError) as exc:
+        what = ' '.join(str(exc).split()) or type(exc).__name__
+        raise _metadata_error(meta_path, what) from exc
+    meta = doc.get('rosbag2_bagfile_information') if isinstance(doc, dict) else None
+    if not isinstance(meta, dict):
+        raise _metadata_error(meta_path, 'no rosbag2_bagfile_information mapping')
+    files = meta.get('relative_file_paths')
+    if files is not None and not (isinstance(files, list)
+                                  and all(isinstance(f, str) for f in files)):
+        raise _metadata_error(meta_path, 'relative_file_paths is not a list of strings')
+    topics = meta.get('topics_with_message_count')
+    if topics is not None and not (
+            isinstance(topics, list) and all(
+                isinstance(t, dict) and isinstance(t.get('topic_metadata', {}), dict)
+                for t in topics)):
+        raise _metadata_error(meta_path, 'topics_with_message_count is not a list of '
+                                         'topic mappings')
+    custom = meta.get('custom_data')
+    if custom is not None and not isinstance(custom, dict):
+        raise _metadata_error(meta_path, 'custom_data is not a mapping')
+    return meta
+
+
+def bag_file(bag_dir: Path, name: str) -> Path:
+    """Return ``bag_dir / name`` for a storage file named in metadata.yaml.
+
+    Raises:
+        BagReadError: ``name`` is absolute or leads outside the bag directory (a bag is
+            untrusted input: it may only name files inside itself).
+    """
+    rel = Path(name)
+    if not name or rel.is_absolute() or '..' in rel.parts or name != name.strip():
+        msg = (f'bag {str(bag_dir)!r}: storage file {name!r} in metadata.yaml is not a '
+               f'plain name inside the bag directory; refused')
+        raise BagReadError(msg)
+    path = bag_dir / rel
+    try:
+        inside = path.resolve().is_relative_to(bag_dir.resolve())
+    except (OSError, RuntimeError):
+        inside = False
+    if not inside:
+        msg = (f'bag {str(bag_dir)!r}: storage file {name!r} resolves outside the bag '
+               f'directory (symlink); refused')
+        raise BagReadError(msg)
+    return path
 
 
 def find_mcap(path: Path) -> tuple[Path, Path, dict[str, Any] | None]:
-    """Return (bag dir, MCAP file, metadata.yaml mapping or None) for a bag dir or file."""
+    """Return (bag dir, MCAP file, metadata.yaml mapping or None) for a bag dir or file.
+
+    Raises:
+        BagReadError: no such bag, no MCAP file, a malformed metadata.yaml or one that
+            names a file outside the bag directory.
+    """
     if path.is_file():
         return path.parent, path, None
     if not path.is_dir():
@@ -279,16 +453,11 @@ def find_mcap(path: Path) -> tuple[Path, Path, dict[str, Any] | None]:
     meta = None
     meta_path = path / 'metadata.yaml'
     if meta_path.is_file():
-        try:
-            meta = yaml.safe_load(meta_path.read_text(encoding='utf8'))
-            meta = meta['rosbag2_bagfile_information']
-        except (yaml.YAMLError, TypeError, KeyError) as exc:
-            msg = f'{str(meta_path)!r} is not rosbag2 metadata: {exc}'
-            raise BagReadError(msg) from exc
-        files = meta.get('relative_file_paths') or []
-        if files and (path / files[0]).is_file():
-            return path, path / files[0], meta
-    found = sorted(path.glob('*.mcap'))
+        meta = read_metadata(meta_path)
+        files = [bag_file(path, f) for f in meta.get('relative_file_paths') or []]
+        if files and files[0].is_file():
+            return path, files[0], meta
+    found = sorted(p for p in path.glob('*.mcap') if p.is_file() and not p.is_symlink())
     if not found:
         msg = f'bag directory {str(path)!r} holds no .mcap file'
         raise BagReadError(msg)
@@ -324,11 +493,13 @@ class Bag:
                 parse_qos_text(ch.metadata.get('offered_qos_profiles', '')), definition,
                 ch.metadata.get('topic_type_hash', ''))
         if self.metadata:
-            for entry in self.metadata.get('topics_with_message_count', []):
-                meta = entry.get('topic_metadata', {})
-                info = self.topics.get(meta.get('name'))
+            for entry in self.metadata.get('topics_with_message_count') or []:
+                meta = entry.get('topic_metadata') or {}
+                name = meta.get('name')
+                info = self.topics.get(name) if isinstance(name, str) else None
                 qos = meta.get('offered_qos_profiles')
-                if info is not None and isinstance(qos, list) and qos:
+                if info is not None and isinstance(qos, list) and qos and all(
+                        isinstance(q, dict) for q in qos):
                     info.qos = [dict(q) for q in qos]
 
     @property
@@ -394,8 +565,11 @@ class Bag:
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
         """Yield the readable messages in file (= recording) order, optionally filtered."""
         wanted = None if topics is None else {self.resolve(t) or t for t in topics}
-        channels: dict[int, tuple[str, str]] = {}
-        result = ScanResult()
+        channels: dict[int, tuple[str, str]] = {
+            cid: (ch.topic, self.scan.schemas[ch.schema_id].name
+                  if ch.schema_id in self.scan.schemas else '')
+            for cid, ch in self.scan.channels.items()}
+        result = ScanResult(offsets=list(self.scan.offsets))
         for rec in iter_records(self.mcap_path, result):
             if isinstance(rec, Channel):
                 schema = self.scan.schemas.get(rec.schema_id)
