@@ -44,7 +44,7 @@ def _module_name(path: Path) -> str:
     return '.'.join(parts)
 
 
-MODULE_FILES = {_module_name(p): p for pkg in LAYERS for p in sorted((REPO / pkg).glob('*.py'))}
+MODULE_FILES = {_module_name(p): p for pkg in LAYERS for p in sorted((REPO / pkg).rglob('*.py'))}
 
 
 def layer(module: str) -> int:
