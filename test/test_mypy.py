@@ -13,7 +13,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ('auv_dive_core', 'auv_dive_control', 'auv_dive_sim', 'auv_dive_ros', 'auv_dive_bag',
             'auv_dive_campaign', 'auv_dive_bringup')
-MODULES = sorted(str(p.relative_to(REPO)) for pkg in PACKAGES for p in (REPO / pkg).glob('*.py'))
+MODULES = sorted(str(p.relative_to(REPO)) for pkg in PACKAGES for p in (REPO / pkg).rglob('*.py'))
 _LINE = re.compile(r'^(?P<path>[\w/]+\.py):\d+: error: ')
 
 
@@ -53,3 +53,8 @@ def test_mypy_runs() -> None:
 def test_mypy_clean(module: str) -> None:
     errors = _errors().get(module, [])
     assert not errors, '\n'.join(errors)
+
+
+def test_every_error_is_in_a_listed_module() -> None:
+    stray = {path for path in _errors() if path not in MODULES}
+    assert not stray, f'mypy errors in modules no test lists: {sorted(stray)}'
