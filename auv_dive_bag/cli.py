@@ -16,10 +16,13 @@ import warnings
 import zlib
 
 from .errors import BagError
+from .reader import MAGIC, ScanResult, iter_records, open_bag
+from .recover import recover
+from .replay import replay_controller
+from .report import report
 
 
 def _info(args: argparse.Namespace) -> int:
-    from .reader import open_bag
 
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
@@ -47,7 +50,6 @@ def _info(args: argparse.Namespace) -> int:
 
 def _check(bag: object) -> int:
     """Read every record, verify chunk and summary CRCs; 0 intact, 1 damaged."""
-    from .reader import MAGIC, ScanResult, iter_records
 
     path = bag.mcap_path      # type: ignore[attr-defined]
     res = ScanResult(offsets=list(bag.scan.offsets))    # type: ignore[attr-defined]
@@ -78,7 +80,6 @@ def _check(bag: object) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
-    from .recover import recover
 
     res = recover(args.bag, args.output, compression=args.compression)
     print(res.summary())
@@ -86,7 +87,6 @@ def _recover(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from .replay import replay_controller
 
     res = replay_controller(args.bag, params_file=args.params, reference=args.reference)
     print(res.summary())
@@ -97,7 +97,6 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from .report import report
 
     table, plots = report(args.bags, args.out, transient=args.transient)
     print(table)

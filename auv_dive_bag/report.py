@@ -29,6 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from auv_dive_control.metrics import compute_metrics, format_table
+from auv_dive_control.plots import plot_all
+from auv_dive_control.reference import SinusoidReference
+from auv_dive_control.runlog import RunLogBuilder
+from auv_dive_ros import conversions as conv
+
 from .errors import ReplayError
 from .reader import Bag, open_bag
 from .replay import (control_period, has_node_parameters, node_parameters, scenario,
@@ -59,7 +65,6 @@ def _nearest(keys: np.ndarray, ns: int, limit: int) -> int | None:
 def _internals(bag: Bag, cmd_order: list[int]
                ) -> tuple[tuple[str, ...], dict[int, np.ndarray], dict[int, dict[str, float]]]:
     """Law internals and node labels by state stamp (ns); see the module doc."""
-    from auv_dive_ros import conversions as conv
 
     rows: dict[int, np.ndarray] = {}
     extra: dict[int, dict[str, float]] = {}
@@ -93,8 +98,6 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
     Raises:
         MissingTopicsError: ``odom`` or ``cmd/pitch_torque`` missing (named).
     """
-    from auv_dive_control.runlog import RunLogBuilder
-    from auv_dive_ros import conversions as conv
 
     bag = bag if isinstance(bag, Bag) else open_bag(bag)
     need = bag.require([ODOM, CMD])
@@ -244,7 +247,6 @@ def _note_missing_commands(log: Any, no_cmd: list[float]) -> None:
 
 def _reference(bag: Bag, cfg: Any) -> Any:
     """Return the sinusoid the controller followed (node file if embedded, else scenario)."""
-    from auv_dive_control.reference import SinusoidReference
 
     if has_node_parameters(bag):
         node = node_parameters(bag)
@@ -310,8 +312,6 @@ def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] |
     the embedded scenario's (see :func:`effective_transient` for runs shorter than it).
     Returns (table, plot paths).
     """
-    from auv_dive_control.metrics import compute_metrics, format_table
-    from auv_dive_control.plots import plot_all
 
     logs = {}
     for path in bags:

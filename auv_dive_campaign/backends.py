@@ -143,6 +143,7 @@ class DaskBackend:
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None,
                  processes: bool = True, dashboard: str | None = None) -> None:
+        # optional and heavy: Dask only when this backend is used
         from distributed import Client, LocalCluster
         if workers is not None and workers <= 0:
             msg = f'workers must be > 0, got {workers}'
@@ -177,15 +178,16 @@ class DaskBackend:
 
     def wait_first(self, futures: Sequence[Any]) -> list[Any]:
         """Block until at least one future is done; return the done ones."""
-        from distributed import wait
+        from distributed import wait  # optional: Dask (see __init__)
         done, _ = wait(list(futures), return_when='FIRST_COMPLETED')
         return list(done)
 
     @staticmethod
     def is_crash(exc: BaseException) -> bool:
         """Tell whether workers died running the job (Dask already retried it)."""
+        # optional: Dask (see __init__)
         from distributed import KilledWorker
-        from distributed.comm.core import CommClosedError
+        from distributed.comm.core import CommClosedError  # optional: Dask
         return isinstance(exc, (KilledWorker, CommClosedError))
 
     def recover(self) -> None:

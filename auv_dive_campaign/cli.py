@@ -5,7 +5,11 @@ import argparse
 import sys
 from typing import Sequence
 
+from .backends import make_backend
 from .errors import CampaignError
+from .report import write_report
+from .runner import run_campaign
+from .spec import REGISTERED_RUN_FUNCTIONS, load_campaign
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -46,10 +50,6 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .backends import make_backend
-    from .report import write_report
-    from .runner import run_campaign
-    from .spec import load_campaign
     spec = load_campaign(args.file, allow_modules=tuple(args.allow_module))
     for name, value in (('--workers', args.workers), ('--batch-size', args.batch_size)):
         if value is not None and value <= 0:
@@ -83,11 +83,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == 'run':
             return _run(args)
         if args.command == 'report':
-            from .report import write_report
             _, text = write_report(args.dir, with_plot=not args.no_plot)
             print(text, end='')
             return 0
-        from .spec import REGISTERED_RUN_FUNCTIONS, load_campaign
         spec = load_campaign(args.file, allow_modules=tuple(args.allow_module),
                              import_code=False)
         print(f'{spec.name}: {spec.draws} draws x {len(spec.controllers)} controllers = '

@@ -196,9 +196,9 @@ def report_text(rep: Report) -> str:
 
 def plot(rep: Report, path: str | Path) -> Path:
     """Box plots with violins of each metric per controller (finite runs) as PNG."""
-    import matplotlib
+    import matplotlib  # optional and heavy: only when a plot is asked for
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # optional and heavy (see above)
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
     labels = [f'{c}\n{100.0 * rep.divergence_rate[c]:.1f} % div.'
               if math.isfinite(rep.divergence_rate[c]) else c for c in rep.controllers]

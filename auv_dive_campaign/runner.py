@@ -31,7 +31,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
+from tqdm import tqdm
+
 from . import storage
+from .backends import LocalBackend
 from .sampling import draw
 from .spec import CampaignSpec, load_run_function
 
@@ -238,7 +241,6 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, backend: Any = None, *
     is left for a resume). ``batch_size`` overrides the layout kept in the manifest
     (then a vectorised run function may round differently from the first invocation).
     """
-    from .backends import LocalBackend
     t_start = time.perf_counter()
     manifest = storage.prepare(out_dir, spec)
     storage.remove_leftovers(out_dir)
@@ -271,7 +273,6 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, backend: Any = None, *
 
 
 def _progress(total: int, initial: int, enabled: bool) -> Any:
-    from tqdm import tqdm
     return tqdm(total=total, initial=initial, unit='run', disable=not enabled,
                 dynamic_ncols=True, smoothing=0.1)
 

@@ -9,6 +9,7 @@ checked here, before any run starts; an error names the offending key.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import math
 import re
 import sys
@@ -284,7 +285,6 @@ def load_run_function(ref: str, key: str = 'run_function',
 
     With ``allow_modules`` given, ``ref`` must pass `check_run_function` first.
     """
-    import importlib
     module_name, func_name = _split_ref(ref, key)
     if allow_modules is not None:
         check_run_function(ref, allow_modules, key)
@@ -300,7 +300,6 @@ def load_run_function(ref: str, key: str = 'run_function',
 
 def _hook(run_function: str, name: str) -> Any:
     """Return the validation hook ``name`` of the run function's module, or None."""
-    import importlib
     module_name = run_function.split(':')[0]
     try:
         module = importlib.import_module(module_name)

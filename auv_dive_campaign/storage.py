@@ -25,9 +25,11 @@ import os
 import platform
 import shutil
 import time
+from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+import numpy
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -48,7 +50,6 @@ STATUSES = ('ok', 'diverged', 'error', 'crashed')
 
 def package_version() -> str:
     """Installed version of the ``auv_dive`` distribution ('unknown' when not installed)."""
-    from importlib import metadata
     try:
         return metadata.version('auv_dive')
     except metadata.PackageNotFoundError:
@@ -84,7 +85,6 @@ def _write_atomic(path: Path, data: bytes) -> None:
 
 def manifest_for(spec: CampaignSpec) -> dict[str, Any]:
     """Return the reproducibility manifest of a campaign."""
-    import numpy
     inputs = {}
     for name, path in spec.controllers:
         inputs[f'controller.{name}'] = {'path': path, 'sha256': _sha256(Path(path))}

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from .errors import CampaignConfigError
+from .runner import RunOutcome
 
 DT = 0.05  # s
 NOISE_STD = 0.01  # m, depth-error measurement noise at sensor_noise_scale = 1
@@ -90,7 +91,6 @@ def _simulate(kp: np.ndarray, kd: np.ndarray, b: np.ndarray, c: np.ndarray, d: n
 
 
 def _outcomes(tasks: Sequence[Any], metrics: dict[str, np.ndarray]) -> list[Any]:
-    from .runner import RunOutcome
     out = []
     for i, t in enumerate(tasks):
         m = {k: float(v[i]) for k, v in metrics.items()}
