@@ -2,7 +2,7 @@
 
 Examples::
 
-    bag info out/run1
+    bag info out/run1 [--check]          # --check: every CRC, damaged byte ranges
     bag recover out/run1                 # after a SIGKILL: rebuild metadata.yaml + MCAP
     bag replay-controller out/run1       # offline controller vs recorded commands
     bag report out/run1 [out/run2 ...] --out out/report
@@ -10,14 +10,19 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import warnings
+import zlib
 
 from .errors import BagError
+from .reader import MAGIC, ScanResult, iter_records, open_bag
+from .recover import recover
+from .replay import replay_controller
+from .report import report
 
 
 def _info(args: argparse.Namespace) -> int:
-    from .reader import open_bag
 
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
@@ -38,11 +43,43 @@ def _info(args: argparse.Namespace) -> int:
         for key in ('package_version', 'git_describe', 'scenario'):
             if config.get(key):
                 print(f'  {key}: {config[key]}')
+    if args.check:
+        return _check(bag)
+    return 0
+
+
+def _check(bag: object) -> int:
+    """Read every record, verify chunk and summary CRCs; 0 intact, 1 damaged."""
+
+    path = bag.mcap_path      # type: ignore[attr-defined]
+    res = ScanResult(offsets=list(bag.scan.offsets))    # type: ignore[attr-defined]
+    n = sum(1 for rec in iter_records(path, res) if type(rec).__name__ == 'Message')
+    problems = [f'bytes {a}-{b}: {why}' for a, b, why in res.damaged]
+    if res.data_end and not problems:
+        size = path.stat().st_size
+        with open(path, 'rb') as f:
+            f.seek(size - 8 - 29)
+            tail = f.read(29 + 8)
+            if len(tail) == 37 and tail[-8:] == MAGIC and tail[0] == 0x02:
+                start = int.from_bytes(tail[9:17], 'little')
+                crc = int.from_bytes(tail[25:29], 'little')
+                if start and crc:
+                    f.seek(start)
+                    body = f.read(size - 8 - 29 - start) + tail[:25]
+                    if zlib.crc32(body) != crc:
+                        problems.append(f'bytes {start}-{size}: summary CRC mismatch')
+    if not res.data_end and not problems:
+        problems.append(f'{res.problem}')
+    if problems:
+        print(f'check:      DAMAGED, {n} messages readable')
+        for p in problems:
+            print(f'  {p}')
+        return 1
+    print(f'check:      OK, {n} messages, every chunk CRC and the summary CRC verified')
     return 0
 
 
 def _recover(args: argparse.Namespace) -> int:
-    from .recover import recover
 
     res = recover(args.bag, args.output, compression=args.compression)
     print(res.summary())
@@ -50,7 +87,6 @@ def _recover(args: argparse.Namespace) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from .replay import replay_controller
 
     res = replay_controller(args.bag, params_file=args.params, reference=args.reference)
     print(res.summary())
@@ -61,7 +97,6 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from .report import report
 
     table, plots = report(args.bags, args.out, transient=args.transient)
     print(table)
@@ -76,6 +111,9 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest='command', required=True)
     p = sub.add_parser('info', help='topics, counts, QoS, run config of a bag')
     p.add_argument('bag')
+    p.add_argument('--check', action='store_true',
+                   help='read every record, verify CRCs, list damaged byte ranges '
+                        '(exit 1 when damaged)')
     p.set_defaults(func=_info)
     p = sub.add_parser('recover', help='rebuild an unfinished bag (after SIGKILL)')
     p.add_argument('bag')
@@ -105,10 +143,15 @@ def main(argv: list[str] | None = None) -> int:
     """Run the ``bag`` command; exit status 2 on a bag error (message on stderr)."""
     args = parser().parse_args(argv)
     try:
-        return args.func(args)
+        return int(args.func(args))
     except BagError as exc:
         print(f'bag {args.command}: error: {exc}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # `bag info | head`: the reader left; no traceback, and none at exit either
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == '__main__':

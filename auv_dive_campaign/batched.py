@@ -30,7 +30,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from auv_dive_control.batch_laws import make_batch_controller
+from auv_dive_control.laws import make_batch_controller
 from auv_dive_sim.closed_loop import LawBatch, run_closed_loop_batch
 from auv_dive_sim.scenario import make_batch_plant
 

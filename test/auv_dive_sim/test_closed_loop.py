@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auv_dive_control.batch_laws import make_batch_controller
+from auv_dive_control.laws import make_batch_controller
 from auv_dive_control.laws import make_controller
 from auv_dive_control.params import load_params_file, validate
 from auv_dive_control.reference import Reference, SinusoidReference
