@@ -22,12 +22,14 @@ points and achieved torques apply in recording order.
 """
 from __future__ import annotations
 
+import copy
 import math
 import tempfile
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
-from typing import Any, Callable, Iterable, NamedTuple
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import yaml
@@ -42,6 +44,7 @@ from auv_dive_ros import conversions as conv
 from auv_dive_sim.scenario import load_scenario
 
 from .errors import MissingTopicsError, ReplayError
+from . import replay_input as rin
 from .reader import Bag, open_bag
 
 ODOM = 'odom'
@@ -133,6 +136,18 @@ def _embedded(bag: Bag, key: str) -> dict[str, Any] | None:
     text = bag.run_config.get(key)
     if not text:
         return None
+    return copy.deepcopy(_parse_embedded(key, text))
+
+
+def clear_caches() -> None:
+    """Forget the parsed embedded files (each text is parsed once; for benchmarks)."""
+    _parse_embedded.cache_clear()
+    _parse_scenario.cache_clear()
+
+
+@lru_cache(maxsize=32)
+def _parse_embedded(key: str, text: str) -> dict[str, Any]:
+    """Parse an embedded parameter file once per text (callers copy the result)."""
     with tempfile.TemporaryDirectory() as tmp:
         file = Path(tmp) / f'{key}.yaml'
         file.write_text(text, encoding='utf8')
@@ -199,8 +214,12 @@ def _load(file: Path) -> dict[str, Any]:
 def scenario(bag: Bag) -> Any | None:
     """Return the embedded scenario config (auv_dive_sim ScenarioConfig) or None."""
     text = bag.run_config.get('scenario_file')
-    if not text:
-        return None
+    return _parse_scenario(text) if text else None
+
+
+@lru_cache(maxsize=32)
+def _parse_scenario(text: str) -> Any:
+    """Parse an embedded scenario once per text (the config is frozen)."""
     with tempfile.TemporaryDirectory() as tmp:
         file = Path(tmp) / 'scenario.yaml'
         file.write_text(text, encoding='utf8')
@@ -248,22 +267,22 @@ def recorded_commands(bag: Bag, topic: str = CMD) -> dict[int, float]:
             for _, m in bag.decoded([name])}
 
 
-class _Event(NamedTuple):
-    kind: int          # 0 state, 1 set-point, 2 achieved torque
-    log_time: int      # ns
-    stamp: int         # header stamp, ns (states)
-    state: Any         # VehicleState, None when it does not convert; value (1, 2)
-    error: str         # why a state does not convert
+# Input events (plain tuples, recording order): (kind, log time ns, stamp ns, value, error)
+# kind 0 = state (value: VehicleState, None when it does not convert; error: why),
+# 1 = depth set-point (value: m), 2 = achieved torque (value: N m or None).
+_STATE, _SETPOINT, _ACHIEVED = 0, 1, 2
 
 
 def _read_streams(bag: Bag, state_topic: str, command_topic: str, truth: bool,
-                  internals: bool
-                  ) -> tuple[dict[int, float], list[_Event], list[tuple[float, float]]]:
+                  internals: bool, fast: bool = True
+                  ) -> tuple[dict[int, float], list[tuple[int, int, int, Any, str]],
+                             list[tuple[float, float]]]:
     """
-    Read the bag in one pass, in recording order.
+    Read the bag in one pass, in recording order: only the needed topics and fields.
 
     Returns the commands by stamp, the input events and (``internals``) the stepped
-    internals rows (t, tau_cmd); sim/truth only with ``truth``.
+    internals rows (t, tau_cmd); sim/truth only with ``truth``. ``fast=False`` reads
+    through the bag reader and rosbags (the reference for tests and the benchmark).
     """
     names = bag.require([state_topic, command_topic])
     s_topic, c_topic = names[state_topic], names[command_topic]
@@ -272,39 +291,49 @@ def _read_streams(bag: Bag, state_topic: str, command_topic: str, truth: bool,
     t_topic = bag.resolve(TRUTH) if truth else None
     i_topic = bag.resolve(INTERNALS) if internals else None
     topics += [t for t in (r_topic, t_topic, i_topic) if t is not None]
+    decode = {t: rin.decoder(bag.topics[t].msgtype, bag.topics[t].rihs01, fast)
+              for t in topics}
+    if fast:
+        source: Iterable[tuple[str, int, bytes]] = rin.messages(bag, topics)
+    else:
+        source = ((m.topic, m.log_time, m.data) for m in bag.messages(topics))
+    d_state, d_cmd = decode[s_topic], decode[c_topic]
+    to_state = conv.odometry_values_to_state_fields
+    to_tau = conv.wrench_values_to_pitch_torque
+    state_type = VehicleState
     cmds: dict[int, float] = {}
-    events: list[_Event] = []
+    events: list[tuple[int, int, int, Any, str]] = []
+    append = events.append
     rows: list[tuple[float, float]] = []
-    for raw, msg in bag.decoded(topics):
-        topic = raw.topic
+    n_labels = len(NODE_LABELS)
+    for topic, log_time, data in source:
         if topic == s_topic:
-            ns = conv.stamp_to_nanoseconds(msg.header.stamp)
+            ns, frame, child, values = d_state(data)
             try:
-                f = conv.odometry_to_state_fields(msg)
-                events.append(_Event(0, raw.log_time, ns,
-                                     VehicleState(f.t, f.eta, f.nu, f.z_dot), ''))
+                t, eta, nu, z_dot = to_state(ns, frame, child, values)
             except conv.ConversionError as exc:
-                events.append(_Event(0, raw.log_time, ns, None, str(exc)))
+                append((_STATE, log_time, ns, None, str(exc)))
+                continue
+            append((_STATE, log_time, ns, state_type(t, eta, nu, z_dot), ''))
         elif topic == c_topic:
+            ns, frame, ty = d_cmd(data)
             try:
-                cmds[conv.stamp_to_nanoseconds(msg.header.stamp)] = (
-                    conv.wrench_to_pitch_torque(msg))
+                cmds[ns] = to_tau(frame, ty)
             except conv.ConversionError:
                 continue
         elif topic == r_topic:
-            events.append(_Event(1, raw.log_time, 0, float(msg.data), ''))
+            append((_SETPOINT, log_time, 0, decode[topic](data), ''))
         elif topic == t_topic:
-            try:
-                tau = conv.labelled_array_to_dict(msg).get('tau')
-            except conv.ConversionError:
+            labels, values = decode[topic](data)
+            if len(labels) != len(values):
                 continue
-            events.append(_Event(2, raw.log_time, 0, tau, ''))
+            tau = dict(zip(labels, values)).get('tau')
+            append((_ACHIEVED, log_time, 0, tau, ''))
         elif topic == i_topic:
-            names_ = conv.labelled_array_names(msg)
-            if names_[:len(NODE_LABELS)] == NODE_LABELS and len(msg.data) == len(names_):
-                t, tau, safe = msg.data[0], msg.data[4], msg.data[5]
-                if safe == 0.0:
-                    rows.append((float(t), float(tau)))
+            labels, values = decode[topic](data)
+            if labels[:n_labels] == NODE_LABELS and len(values) == len(labels):
+                if values[5] == 0.0:
+                    rows.append((float(values[0]), float(values[4])))
     return cmds, events, rows
 
 
@@ -371,7 +400,7 @@ def runtime_config(bag: Bag, reference: str = 'auto', dt: float | None = None
 def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = None,
                       reference: str | Callable[[float], Any] = 'auto',
                       state_topic: str = ODOM, command_topic: str = CMD,
-                      dt: float | None = None) -> ReplayResult:
+                      dt: float | None = None, fast_read: bool = True) -> ReplayResult:
     """Replay the bag's recorded inputs through the controller runtime; compare commands.
 
     Args:
@@ -381,6 +410,9 @@ def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = No
             callable ``t -> Reference`` that replaces the reference.
         state_topic, command_topic: topic names (relative names match any namespace).
         dt: nominal control period, s (default: the embedded node file's 1/rate_hz).
+        fast_read: read only the needed fields straight from the MCAP records
+            (:mod:`auv_dive_bag.replay_input`); False decodes whole messages with rosbags
+            through the bag reader (same inputs, slower; for comparison).
 
     Raises:
         MissingTopicsError: the bag lacks the state or command topic (named).
@@ -400,10 +432,11 @@ def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = No
         raise ReplayError(msg) from exc
     t_read = time.perf_counter()
     cmds, events, rows = _read_streams(bag, state_topic, command_topic,
-                                       config.use_achieved_torque, not config.lockstep)
+                                       config.use_achieved_torque, not config.lockstep,
+                                       fast_read)
     read_time = time.perf_counter() - t_read
-    n_states = sum(e.kind == 0 for e in events)
-    if not any(e.kind == 0 and e.state is not None for e in events):
+    n_states = sum(e[0] == _STATE for e in events)
+    if not any(e[0] == _STATE and e[3] is not None for e in events):
         raise MissingTopicsError(f'bag {str(bag.path)!r} has no readable {state_topic}',
                                  [state_topic])
     names = rt.internal_names
@@ -415,27 +448,28 @@ def replay_controller(bag: str | Path | Bag, params_file: str | Path | None = No
     lockstep = config.lockstep
     step_at = {round(t * 1e9): tau for t, tau in rows}
     start = time.perf_counter()
-    for e in events:
-        rx = e.log_time * 1e-9
-        if e.kind == 1:
-            rt.on_reference(e.state, rx)
+    on_state, on_tick = rt.on_state, rt.on_tick
+    for kind, log_time, stamp, value, error in events:
+        rx = log_time * 1e-9
+        if kind == _SETPOINT:
+            rt.on_reference(value, rx)
             continue
-        if e.kind == 2:
-            rt.on_achieved_torque(e.state)
+        if kind == _ACHIEVED:
+            rt.on_achieved_torque(value)
             continue
-        cmd = rt.on_state(e.stamp, e.state, rx, None, e.error)
+        cmd = on_state(stamp, value, rx, None, error)
         if lockstep:
-            t_out.append(e.stamp * 1e-9)
+            t_out.append(stamp * 1e-9)
             tau_out.append(cmd.tau if cmd is not None else nan)
-            rec.append(cmds.get(e.stamp, nan))
+            rec.append(cmds.get(stamp, nan))
             ints.append(cmd.internals if cmd is not None and cmd.internals is not None
                         else np.full(len(names), nan))
             continue
-        recorded = step_at.get(e.stamp)
+        recorded = step_at.get(stamp)
         if recorded is None:
             continue
-        cmd = rt.on_tick(rx, e.stamp)
-        t_out.append(e.stamp * 1e-9)
+        cmd = on_tick(rx, stamp)
+        t_out.append(stamp * 1e-9)
         tau_out.append(cmd.tau if cmd is not None and cmd.stepped else nan)
         rec.append(recorded)
         ints.append(cmd.internals if cmd is not None and cmd.internals is not None

@@ -35,6 +35,7 @@ from auv_dive_ros import contract
 __all__ = [
     'ConversionError', 'StateFields', 'seconds_to_stamp', 'stamp_to_seconds',
     'stamp_to_nanoseconds', 'state_to_odometry', 'odometry_to_state_fields',
+    'odometry_values_to_state_fields', 'wrench_values_to_pitch_torque',
     'labelled_array', 'labelled_array_to_dict', 'labelled_array_names',
     'pitch_torque_to_wrench', 'wrench_to_pitch_torque', 'fins_to_joint_state',
     'joint_state_to_fins', 'diagnostic_array', 'diagnostic_status',
@@ -136,16 +137,27 @@ def odometry_to_state_fields(msg: Odometry) -> StateFields:
     pose, tw = msg.pose.pose, msg.twist.twist
     p, o = pose.position, pose.orientation
     lin, ang = tw.linear, tw.angular
-    x, y, z = p.x, p.y, p.z
-    quat = (o.x, o.y, o.z, o.w)
-    u, v, w = lin.x, lin.y, lin.z
-    pr, qr, rr = ang.x, ang.y, ang.z
-    values = (x, y, z, *quat, u, v, w, pr, qr, rr)
-    if not all(math.isfinite(c) for c in values):
+    return odometry_values_to_state_fields(
+        stamp_to_nanoseconds(msg.header.stamp), msg.header.frame_id, msg.child_frame_id,
+        (p.x, p.y, p.z, o.x, o.y, o.z, o.w, lin.x, lin.y, lin.z, ang.x, ang.y, ang.z))
+
+
+def odometry_values_to_state_fields(stamp_ns: int, frame_id: str, child_frame_id: str,
+                                    values: Sequence[float]) -> StateFields:
+    """
+    The fields of an Odometry message -> core state fields (:func:`odometry_to_state_fields`).
+
+    ``values`` = pose position x, y, z, orientation x, y, z, w, twist linear x, y, z,
+    angular x, y, z (13 floats, as on the wire); ``stamp_ns`` the header stamp, ns. For
+    readers that decode only these fields (bag replay); raises ConversionError likewise.
+    """
+    x, y, z, qx, qy, qz, qw, u, v, w, pr, qr, rr = values
+    quat = (qx, qy, qz, qw)
+    if not math.isfinite(sum(values)) and not all(math.isfinite(c) for c in values):
         text = (f'odometry contains NaN or Inf: position {(x, y, z)}, orientation {quat}, '
                 f'twist {(u, v, w, pr, qr, rr)}')
         raise ConversionError(text)
-    frame = msg.header.frame_id
+    frame = frame_id
     try:
         if frame in (contract.FRAME_ODOM, ''):
             x, y, z = y, x, -z
@@ -160,7 +172,7 @@ def odometry_to_state_fields(msg: Odometry) -> StateFields:
         raise
     except ValueError as exc:
         raise ConversionError(str(exc)) from exc
-    child = msg.child_frame_id
+    child = child_frame_id
     if child in (contract.FRAME_BASE_LINK, ''):
         v, w, qr, rr = -v, -w, -qr, -rr
     elif child != contract.FRAME_BASE_LINK_FRD:
@@ -169,9 +181,8 @@ def odometry_to_state_fields(msg: Odometry) -> StateFields:
         raise ConversionError(text)
     ct = math.cos(theta)
     z_dot = -math.sin(theta) * u + ct * math.sin(phi) * v + ct * math.cos(phi) * w
-    return StateFields(stamp_to_seconds(msg.header.stamp),
-                       np.array([x, y, z, phi, theta, psi]), np.array([u, v, w, pr, qr, rr]),
-                       z_dot)
+    return StateFields(stamp_ns / 1e9, np.array([x, y, z, phi, theta, psi]),
+                       np.array([u, v, w, pr, qr, rr]), z_dot)
 
 
 # --- labelled arrays --------------------------------------------------------------------
@@ -231,16 +242,21 @@ def wrench_to_pitch_torque(msg: WrenchStamped) -> float:
     An empty frame id is read as base_link (REP 103). ConversionError on any other frame
     or a non-finite torque.
     """
-    ty = float(msg.wrench.torque.y)
+    return wrench_values_to_pitch_torque(msg.header.frame_id, msg.wrench.torque.y)
+
+
+def wrench_values_to_pitch_torque(frame_id: str, torque_y: float) -> float:
+    """Tau (N m, FRD) from a WrenchStamped's frame id and ``wrench.torque.y`` (as above)."""
+    ty = float(torque_y)
     if not math.isfinite(ty):
         text = f'pitch torque must be finite, got torque.y = {ty}'
         raise ConversionError(text)
-    if msg.header.frame_id in (contract.FRAME_BASE_LINK, ''):
+    if frame_id in (contract.FRAME_BASE_LINK, ''):
         return -ty
-    if msg.header.frame_id == contract.FRAME_BASE_LINK_FRD:
+    if frame_id == contract.FRAME_BASE_LINK_FRD:
         return ty
     text = (f'pitch torque frame_id must be {contract.FRAME_BASE_LINK!r} or '
-            f'{contract.FRAME_BASE_LINK_FRD!r}, got {msg.header.frame_id!r}')
+            f'{contract.FRAME_BASE_LINK_FRD!r}, got {frame_id!r}')
     raise ConversionError(text)
 
 
