@@ -29,13 +29,13 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'simulator = auv_dive_sim.node:main',
-            'controller = auv_dive_control.node:main',
-            'controller_lifecycle = auv_dive_control.node:main_lifecycle',
+            'simulator = auv_dive_bringup.entry_points:simulator',
+            'controller = auv_dive_bringup.entry_points:controller',
+            'controller_lifecycle = auv_dive_bringup.entry_points:controller_lifecycle',
             'headless = auv_dive_sim.scenario_cli:main',
             'dive = auv_dive_bringup.dive:main',
-            'recorder = auv_dive_bag.recorder:main',
-            'player = auv_dive_bag.player:main',
+            'recorder = auv_dive_bringup.entry_points:recorder',
+            'player = auv_dive_bringup.entry_points:player',
             'bag = auv_dive_bag.cli:main',
             'campaign = auv_dive_campaign.cli:main',
         ],
