@@ -14,9 +14,10 @@ Log time = the period's sim time t_k (as lockstep bags of the real nodes).
 The law is the one the given controller file names; the plant is the scenario's (the
 paper scenario drives real stern planes, ``actuator_mode: fins``: there the ``paper``
 law diverges by design, use ``controller_robust.yaml`` for a run that tracks). The
-controller node's and simulator's parameter files (built as ``bringup`` builds them)
-are embedded too, so replay and report read the bag exactly as a bringup bag. Used by
-tests and benchmarks, and to make a bag of a headless run.
+controller node's and simulator's parameter files (from ``auv_dive_ros.run_params``,
+``/**``-keyed, as the bring-up plan writes them) are embedded too, so replay and report
+read the bag exactly as a bringup bag. Used by tests and benchmarks, and to make a bag of
+a headless run.
 
 The per-period loop is :func:`_closed_loop` with an observer that writes the messages;
 it is the shape of ``auv_dive_sim.closed_loop`` (plant -> state -> ``control(state)`` ->
@@ -33,13 +34,14 @@ import numpy as np
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
-from auv_dive_bringup import dive as bringup
 from auv_dive_control import params as cparams
 from auv_dive_control.runtime import ControllerRuntime, ControlOutput
 from auv_dive_control.runtime_config import RuntimeConfig
 from auv_dive_control.state import VehicleState
 from auv_dive_ros import contract
 from auv_dive_ros import conversions as conv
+from auv_dive_ros.parameters import write_params_file
+from auv_dive_ros.run_params import controller_node_parameters, sim_parameters
 from auv_dive_sim.plant import ActuatorCommand
 from auv_dive_sim.scenario import load_scenario, make_plant
 
@@ -47,6 +49,7 @@ from .msgdefs import serialize, typestore
 from .writer import BagWriter, qos_dict, run_config
 
 Observer = Callable[[Any, VehicleState, ControlOutput], None]
+PARAMS_KEY = '/**'
 
 
 def _closed_loop(plant: Any, runtime: ControllerRuntime, n: int, tc: float, u0: float,
@@ -77,17 +80,17 @@ def record_headless(path: str | os.PathLike[str], controller_params_file: str | 
         cfg = cfg.replace(duration=float(duration))
     raw = cparams.load_params_file(controller_params_file)
     names = {s.name for s in cparams.schema(raw.get('law', 'robust'))}
-    node_values = bringup.controller_node_parameters(cfg, lockstep=True)
+    node_values = controller_node_parameters(cfg, lockstep=True)
     runtime = ControllerRuntime.from_params({k: v for k, v in raw.items() if k in names},
                                             RuntimeConfig.from_values(node_values))
     plant = make_plant(cfg)
     tc = cfg.control_period
     with tempfile.TemporaryDirectory() as tmp:
-        node_file = bringup.write_params_file(
-            Path(tmp) / 'controller_node.yaml', contract.CONTROLLER_NODE, node_values)
-        sim_file = bringup.write_params_file(Path(tmp) / 'simulator.yaml',
-                                             contract.SIMULATOR_NODE,
-                                             bringup.sim_parameters(cfg, lockstep=True))
+        # '/**'-keyed, as the bring-up plan writes them (they apply under any namespace)
+        node_file = write_params_file(Path(tmp) / 'controller_node.yaml', PARAMS_KEY,
+                                      node_values)
+        sim_file = write_params_file(Path(tmp) / 'simulator.yaml', PARAMS_KEY,
+                                     sim_parameters(cfg, lockstep=True))
         config = run_config({'controller_params': controller_params_file,
                              'controller_node_params': node_file,
                              'simulator_params': sim_file,

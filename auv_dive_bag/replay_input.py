@@ -28,6 +28,9 @@ import struct
 import zlib
 from typing import Any, Callable, Iterable, Iterator
 
+import lz4.frame        # mcap's dependencies, as zstandard
+import zstandard
+
 from .msgdefs import deserialize, msgdef
 from .reader import Bag
 
@@ -61,10 +64,8 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == '':
         return data
     if compression == 'zstd':
-        import zstandard  # the bag reader's dependency; imported where a chunk needs it
-        return zstandard.decompress(data, size)
+        return bytes(zstandard.decompress(data, size))
     if compression == 'lz4':
-        import lz4.frame
         return bytes(lz4.frame.decompress(data))
     msg = f'chunk compression {compression!r}'
     raise NotClean(msg)
@@ -254,7 +255,7 @@ def _float64_multi_array(data: bytes) -> tuple[tuple[str, ...], tuple[float, ...
 
 
 def _generic(msgtype: str) -> Callable[[bytes], Any]:
-    """The same fields through rosbags' deserializer (any type rosbags knows)."""
+    """Return the decoder of the same fields through rosbags' deserializer."""
     def odometry(data: bytes) -> tuple[int, str, str, tuple[float, ...]]:
         m = deserialize(data, msgtype)
         p, o = m.pose.pose.position, m.pose.pose.orientation

@@ -145,7 +145,7 @@ def odometry_to_state_fields(msg: Odometry) -> StateFields:
 def odometry_values_to_state_fields(stamp_ns: int, frame_id: str, child_frame_id: str,
                                     values: Sequence[float]) -> StateFields:
     """
-    The fields of an Odometry message -> core state fields (:func:`odometry_to_state_fields`).
+    Convert an Odometry message's fields to core state fields (as odometry_to_state_fields).
 
     ``values`` = pose position x, y, z, orientation x, y, z, w, twist linear x, y, z,
     angular x, y, z (13 floats, as on the wire); ``stamp_ns`` the header stamp, ns. For
