@@ -54,6 +54,7 @@ __all__ = ['SupervisorConfig', 'StateSupervisor', 'Verdict', 'SequenceTracker',
            'NEW_EPISODE_KINDS', 'SAFE_KINDS', 'HOLD_KINDS', 'KIND_TEXT']
 
 _NS = 1_000_000_000
+_INF = math.inf
 
 #: verdicts whose state enters the law
 ACCEPTED_KINDS = frozenset({'accepted', 'first', 'restart', 'source_switch', 'adopted_jump',
@@ -210,6 +211,8 @@ class StateSupervisor:
         self._restart_ns = config.restart_threshold * _NS
         self._future_ns = config.future_tolerance * _NS
         self._stamp_jump_ns = config.stamp_jump_max * _NS
+        self._box = (config.depth_min, config.depth_max, config.position_max,
+                     config.speed_max, config.rate_max, config.roll_max, config.pitch_max)
 
     def reset(self) -> None:
         """Forget the episode and the source (the next plausible state is ``first``)."""
@@ -253,7 +256,7 @@ class StateSupervisor:
             the caller's clock at arrival (ns); None or <= 0 skips the future check.
 
         """
-        cfg = self.config
+        cfg = self._config
         switch = False
         if source_id is not None:
             if self._primary is None:
@@ -340,7 +343,7 @@ class StateSupervisor:
         return Verdict(kind, detail)
 
     def _jump(self, a: _Anchor, ref: _Anchor) -> str:
-        cfg = self.config
+        cfg = self._config
         dt = max(a.stamp_ns - ref.stamp_ns, 0) * 1e-9
         dz = abs(a.z - ref.z)
         if dz > cfg.jump_depth + cfg.speed_max * dt:
@@ -354,7 +357,23 @@ class StateSupervisor:
         return ''
 
     def _implausible(self, s: VehicleState) -> str:
-        cfg = self.config
+        """Return why the state is outside the bounds ('' if it is not)."""
+        eta, nu = s.eta, s.nu
+        if len(eta) == 6 and len(nu) == 6:       # the common case in one expression
+            x, y, z, phi, theta, psi = eta.tolist()
+            u, v, w, p, q, r = nu.tolist()
+            zd = s.z_dot
+            z0, z1, pm, sm, rm, ro, pt = self._box
+            # any NaN or Inf fails a comparison and goes to the detailed checks below
+            if (z0 <= z <= z1 and -pm <= x <= pm and -pm <= y <= pm and -sm <= u <= sm
+                    and -sm <= v <= sm and -sm <= w <= sm and -sm <= zd <= sm
+                    and -rm <= p <= rm and -rm <= q <= rm and -rm <= r <= rm
+                    and -ro <= phi <= ro and -pt <= theta <= pt and -_INF < psi < _INF):
+                return ''
+        return self._why_implausible(s)
+
+    def _why_implausible(self, s: VehicleState) -> str:
+        cfg = self._config
         eta, nu = s.eta, s.nu
         if len(eta) != 6 or len(nu) != 6:
             return f'malformed state: eta {list(eta)}, nu {list(nu)}'

@@ -158,13 +158,12 @@ def odometry_values_to_state_fields(stamp_ns: int, frame_id: str, child_frame_id
                 f'twist {(u, v, w, pr, qr, rr)}')
         raise ConversionError(text)
     frame = frame_id
-    q = np.array(quat)
     try:
         if frame in (contract.FRAME_ODOM, ''):
             x, y, z = y, x, -z
-            phi, theta, psi = frames.euler_enu_flu_to_ned_frd(*frames.quaternion_to_euler(q))
+            phi, theta, psi = frames.euler_enu_flu_to_ned_frd(*frames.quaternion_to_euler(quat))
         elif frame == contract.FRAME_ODOM_NED:
-            phi, theta, psi = frames.quaternion_to_euler(q)
+            phi, theta, psi = frames.quaternion_to_euler(quat)
         else:
             text = (f'odometry header.frame_id must be {contract.FRAME_ODOM!r} or '
                     f'{contract.FRAME_ODOM_NED!r}, got {frame!r}')

@@ -98,7 +98,8 @@ def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
     ])
 
 
-def quaternion_to_euler(q: np.ndarray) -> tuple[float, float, float]:
+def quaternion_to_euler(q: np.ndarray | tuple[float, float, float, float]
+                        ) -> tuple[float, float, float]:
     """Quaternion (x, y, z, w), normalised here -> ZYX Euler angles (roll, pitch, yaw), rad."""
     x, y, z, w = (float(c) for c in q)
     n = math.sqrt(x * x + y * y + z * z + w * w)

@@ -73,3 +73,26 @@ def test_sequence_tracker_tells_writers_apart_and_sees_a_restarted_one() -> None
     # a newcomer far ahead cannot hijack a writer's track within a short time
     c = tr.track(10_000_000, 1.21)
     assert c not in (a, b) and tr.track(161, 1.22) == a
+
+
+def test_fast_bounds_check_agrees_with_the_detailed_one() -> None:
+    # The one-expression check of the common case must accept exactly what the detailed
+    # checks accept: states around every bound, NaN and Inf in every component.
+    sup = StateSupervisor(SupervisorConfig(depth_min=-1.0, depth_max=50.0))
+    rng = np.random.default_rng(3)
+    base_eta = np.array([10.0, -20.0, 5.0, 0.1, -0.2, 1.0])
+    base_nu = np.array([1.5, 0.1, -0.1, 0.01, 0.02, -0.03])
+    scale = np.array([2e7, 2e7, 60.0, 1.5, 1.5, 10.0, 12.0, 12.0, 12.0, 4.0, 4.0, 4.0])
+    specials = [math.nan, math.inf, -math.inf, 1e300]
+    n_bad = 0
+    for k in range(3000):
+        vals = np.concatenate([base_eta, base_nu])
+        i = k % 13
+        if i < 12:
+            vals[i] = rng.uniform(-1.0, 1.0) * scale[i] if k % 5 else specials[k % 4]
+        z_dot = rng.uniform(-12.0, 12.0) if i == 12 else 0.2
+        state = VehicleState(0.0, vals[:6].copy(), vals[6:].copy(), z_dot)
+        fast = sup._implausible(state)
+        assert fast == sup._why_implausible(state)
+        n_bad += bool(fast)
+    assert 300 < n_bad < 2700              # both outcomes well represented
