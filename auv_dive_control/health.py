@@ -13,8 +13,10 @@ reason                 level    when
 ``no_state``           WARN     no state received yet
 ``safe``               ERROR    safe state (zero torque, adaptation frozen): the message
                                 names the case (stale state, implausible state, ...)
-``not_stepping``       ERROR    free-running, fresh states, but no control tick for
-                                ``max(5 periods, 0.5 s)``
+``not_stepping``       ERROR    free-running: states have kept arriving for
+                                ``max(5 periods, 0.5 s)`` without a control tick (a
+                                stall of the whole source, states and sim time alike,
+                                is not this: the first state after it starts the count)
 ``second_publisher``   WARN     another source publishes states (ignored); ``warn_hold``
 ``flood``              WARN     states arrive faster than ``flood_ratio`` x the rate
                                 (coalesced: the latest wins)
@@ -76,6 +78,7 @@ class HealthFacts:
     received: int = 0
     safe_text: str = ''              # '' when not in the safe state
     last_tick: float | None = None   # monotonic time of the last control tick
+    untick_since: float | None = None  # first accepted state since the last tick (None: none)
     last_accept: float | None = None
     events: dict[str, float] = field(default_factory=dict)   # WARN reason -> last time
 
@@ -92,8 +95,8 @@ def evaluate(f: HealthFacts, now: float, period: float, state_timeout: float,
     if f.safe_text:
         return ERROR, 'safe', f'safe state: {f.safe_text}'
     if not f.lockstep and f.last_accept is not None and now - f.last_accept <= state_timeout:
-        limit = max(5.0 * period, 0.5)
-        if f.last_tick is None or now - f.last_tick > limit:
+        since = f.untick_since
+        if since is not None and now - since > max(5.0 * period, 0.5):
             return ERROR, 'not_stepping', REASON_TEXT['not_stepping']
     for reason in WARN_REASONS:
         t = f.events.get(reason)

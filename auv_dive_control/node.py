@@ -156,10 +156,10 @@ class _ControllerShell:
         self._status_name = f'{self._hardware_id}: depth control'
         self._use_sim_time = bool(node.get_parameter('use_sim_time').value)
 
-    def _make_runtime(self) -> ControllerRuntime:
+    def _make_runtime(self, active: bool = True) -> ControllerRuntime:
         law = make_controller(validate(self._law_values(self.law_params.as_dict()),
                                        strict_types=True))
-        return ControllerRuntime(law, self._config, log=self._log)
+        return ControllerRuntime(law, self._config, log=self._log, active=active)
 
     def _log(self, level: str, text: str) -> None:
         """Runtime log sink (its lines are per change and throttled already).
@@ -416,8 +416,7 @@ class LifecycleControllerNode(_ControllerShell, LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Create the runtime (inactive), publishers, subscriptions and timers."""
         try:
-            self.runtime = self._make_runtime()
-            self.runtime.deactivate(0)
+            self.runtime = self._make_runtime(active=False)
             self._create_io(lifecycle=True)
         except (StartupError, ParameterError, ValueError) as exc:
             node: Any = self

@@ -123,12 +123,15 @@ class ControllerRuntime:
     log
         ``log(level, text)`` sink, level one of 'debug', 'info', 'warn', 'error';
         lines are per change and throttled (at most one per kind per 5 s).
+    active
+        start engaged (default) or inactive (a managed node after configure: nothing
+        is commanded until :meth:`activate`).
 
     """
 
     def __init__(self, law: Controller, config: RuntimeConfig | None = None, *,
                  reference: Callable[[float], Reference] | None = None,
-                 log: LogFn | None = None) -> None:
+                 log: LogFn | None = None, active: bool = True) -> None:
         self.law = law
         self.config = config or RuntimeConfig()
         c = self.config
@@ -144,7 +147,7 @@ class ControllerRuntime:
         self._n_row = len(self._names)
         self._period = c.period
         self._check_achieved = c.use_achieved_torque
-        self.facts = HealthFacts(lockstep=c.lockstep)
+        self.facts = HealthFacts(lockstep=c.lockstep, active=bool(active))
         self.counts: dict[str, int] = {}
         self.steps = 0
         self.restarts = 0
@@ -319,6 +322,7 @@ class ControllerRuntime:
             self.max_tick_gap = max(self.max_tick_gap, gap)
         self._last_tick_ns = stamp_ns
         self.facts.last_tick = now
+        self.facts.untick_since = None
         self.check(now)
         if not self.active:
             return None
@@ -470,6 +474,8 @@ class ControllerRuntime:
             return self._reject(v, stamp_ns, receive_time, lockstep)
         assert state is not None
         f.last_accept = receive_time
+        if f.untick_since is None:
+            f.untick_since = receive_time
         if kind != 'accepted':
             if kind in NEW_EPISODE_KINDS:
                 self._begin_episode(v, receive_time)

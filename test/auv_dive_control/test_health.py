@@ -18,8 +18,12 @@ def test_reasons_in_priority_order_with_stable_texts() -> None:
     for reason in reversed(WARN_REASONS):
         f.events[reason] = 1.0
         assert evaluate(f, 1.0, 0.02, 0.5, 2.0) == (WARN, reason, REASON_TEXT[reason])
-    assert evaluate(f, 3.1, 0.02, 5.0, 2.0)[1] == 'not_stepping'    # no tick for 2.1 s
-    f.last_tick = 3.1
+    assert evaluate(f, 3.1, 0.02, 5.0, 2.0)[:2] == (OK, 'ok')      # no state waits a tick
+    f.untick_since = 1.0                 # states since 1.0 s, no tick for 2.1 s
+    assert evaluate(f, 3.1, 0.02, 5.0, 2.0)[1] == 'not_stepping'
+    f.untick_since = 2.9                 # the first state after a stall of the source
+    assert evaluate(f, 3.1, 0.02, 5.0, 2.0)[1] != 'not_stepping'
+    f.last_tick, f.untick_since = 3.1, None
     assert evaluate(f, 3.1, 0.02, 5.0, 2.0)[:2] == (OK, 'ok')      # warnings held 2 s
     f.safe_text = 'state stale'
     assert evaluate(f, 3.1, 0.02, 5.0, 2.0) == (ERROR, 'safe', 'safe state: state stale')

@@ -444,6 +444,57 @@ def test_free_running_restart_and_second_publisher(config_dir: Path, tmp_path: P
             assert proc.stop() == 0, proc.output()
 
 
+def test_free_running_timer_starvation_reaches_diagnostics(config_dir: Path, tmp_path: Path,
+                                                           ros_env: dict) -> None:
+    # The controller process loses the CPU for 0.4 s (SIGSTOP ... SIGCONT: what a loaded
+    # machine does to it; seen for real on this 2-core machine, ticks 0.06-0.34 s late)
+    # while states keep coming: its commands stop, and /diagnostics says why.
+    import os
+    import signal
+    extra = _params_file(tmp_path, '    state_timeout: 2.0\n    rate_hz: 50.0\n')
+    with Probe() as probe:
+        cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
+        probe.record(contract.DIAGNOSTICS, DiagnosticArray, contract.QOS_DIAGNOSTICS)
+        pub = probe.publisher(contract.ODOM, Odometry, contract.QOS_STATE)
+        proc = _start(config_dir, tmp_path, ros_env, extra)
+        t = [0.0]
+
+        def states_for(seconds: float) -> None:
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                t[0] += 0.02
+                pub.publish(_state(t[0]))
+                t_next = time.monotonic() + 0.02
+                probe.wait_for(lambda: time.monotonic() > t_next, 0.1, poll=0.002)
+
+        try:
+            assert probe.wait_for(lambda: pub.get_subscription_count() > 0 and len(cmds) > 0,
+                                  60), proc.output()
+            for _ in range(60):                       # until a clean 1 s (a loaded machine
+                states_for(0.5)                       # starves it by itself now and then)
+                lv, text, values = _diags(probe)[-1]
+                if lv == OK and text == 'controlling':
+                    break
+            n0 = len(cmds)
+            os.kill(proc.pid, signal.SIGSTOP)
+            try:
+                states_for(0.4)
+            finally:
+                os.kill(proc.pid, signal.SIGCONT)
+            lv, text, values = _wait_diag(
+                probe, lambda lv, m, v: m == 'timer starvation: control tick late')
+            assert lv == WARN and float(values['max_tick_gap']) >= 0.3, values
+            for _ in range(60):                       # OK again after warn_hold (2 s)
+                states_for(0.5)
+                if _diags(probe)[-1][0] == OK:
+                    break
+            assert _diags(probe)[-1][:2] == (OK, 'controlling'), _diags(probe)[-3:]
+            stamps = [cv.stamp_to_seconds(m.header.stamp) for _, m in cmds[n0 - 1:]]
+            assert max(np.diff(stamps)) >= 0.3        # the commands really stopped
+        finally:
+            assert proc.stop() == 0, proc.output()
+
+
 def _lifecycle(probe: Probe, transition: int | None = None, timeout: float = 20.0) -> int:
     """Trigger ``transition`` (or only read the state); return the state id after it."""
     node = probe.node

@@ -395,6 +395,22 @@ def test_deactivate_neutral_once_inactive_silent_tracking_frozen_activate_bumple
     assert rt.health(1.21).level == OK
 
 
+def test_runtime_created_inactive_commands_nothing_and_logs_no_deactivation() -> None:
+    # A managed node after configure: inactive from the start, no "neutral command sent"
+    # line (nothing was sent), tracking with kept estimates, engaged by activate().
+    law = FakeLaw()
+    logs: list[tuple[str, str]] = []
+    rt = ControllerRuntime(law, RuntimeConfig(lockstep=True), active=False,
+                           log=lambda level, text: logs.append((level, text)))
+    assert not rt.active and rt.health(0.0).reason == 'inactive'
+    assert send(rt, 1) is None and law.frozen == [True]
+    assert logs == []
+    rt.activate()
+    cmd = send(rt, 2)
+    assert cmd.stepped and law.frozen[-1] is False
+    assert [text.split(':')[0] for _, text in logs] == ['activated']
+
+
 def test_activate_with_reset_policy_resets_the_law() -> None:
     law = FakeLaw()
     rt = runtime(law=law, estimates_on_activate='reset')
@@ -465,10 +481,24 @@ def test_health_reasons_are_distinct_and_change_once_per_episode() -> None:
     send(rt, 1)
     rt.on_tick(0.021, 21_000_000)
     assert rt.health(0.03)[:2] == (OK, 'ok') and rt.poll_health(0.03)
+    send(rt, 3, rx=0.05)
     send(rt, 15, rx=0.3)
-    send(rt, 30, rx=0.6)                  # fresh states, no tick for 0.58 s
+    assert rt.health(0.5)[:2] != (ERROR, 'not_stepping')
+    send(rt, 30, rx=0.6)                  # states for 0.55 s, no tick since 0.021 s
     assert rt.health(0.61)[:2] == (ERROR, 'not_stepping')
     assert rt.health(1.2)[:2] == (ERROR, 'safe')           # and stale later
+    # A stall of the whole source (states and sim time stop 0.8 s, so no tick can come):
+    # stale while it lasts, and the first state after it is no 'not stepping' error.
+    rt = runtime(lockstep=False)
+    for k in range(1, 51):
+        send(rt, k)
+        rt.on_tick(0.02 * k + 0.001, k * P + 1_000_000)
+    rt.check(1.6)
+    assert rt.health(1.6)[:2] == (ERROR, 'safe')
+    send(rt, 51, rx=1.8)
+    assert rt.health(1.81)[:2] == (OK, 'ok')
+    rt.on_tick(1.82, 51 * P + 1_000_000)
+    assert rt.health(1.83)[:2] == (OK, 'ok')
     rt = runtime(lockstep=False)
     send(rt, 1)
     rt.on_tick(0.021, 21_000_000)
