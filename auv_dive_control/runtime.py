@@ -361,8 +361,10 @@ class ControllerRuntime:
         """
         Engage (lifecycle activate).
 
-        The reference restarts at the current depth; the law per ``estimates_on_activate``
-        (reset, or keep: its filters tracked the state while inactive).
+        Topic mode: the reference restarts at the current depth (bumpless); sinusoid
+        mode follows the paper's fixed ``z_d(t)`` (no restart: the trajectory is a
+        function of time). The law per ``estimates_on_activate`` (reset, or keep: its
+        filters tracked the state while inactive).
         """
         if self.active:
             return
@@ -371,8 +373,10 @@ class ControllerRuntime:
         self._pending = None
         if self.config.estimates_on_activate == 'reset':
             self._restart_law('reset')
-        self._log('info', 'activated: control engaged (reference from the current depth, '
-                  f'estimates {self.config.estimates_on_activate})')
+        ref = ('set-points from the current depth' if self.reference.mode == 'topic'
+               else 'the sinusoid z_d(t)')
+        self._log('info', f'activated: control engaged (reference: {ref}, estimates '
+                  f'{self.config.estimates_on_activate})')
 
     def deactivate(self, stamp_ns: int) -> Command:
         """Disengage; return the neutral command (zero torque) to publish once."""
