@@ -31,11 +31,11 @@ from typing import Any, Callable, Iterable, Iterator
 import lz4.frame        # mcap's dependencies, as zstandard
 import zstandard
 
-from .msgdefs import deserialize, msgdef
+from .msgdefs import deserialize
 from .reader import Bag
 
 __all__ = ['ODOMETRY', 'WRENCH_STAMPED', 'FLOAT64', 'FLOAT64_MULTI_ARRAY', 'NotClean',
-           'raw_messages', 'messages', 'decoder', 'FAST_TYPES']
+           'raw_messages', 'messages', 'decoder', 'FAST_TYPES', 'JAZZY_HASHES']
 
 ODOMETRY = 'nav_msgs/msg/Odometry'
 WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
@@ -281,6 +281,16 @@ def _generic(msgtype: str) -> Callable[[bytes], Any]:
             FLOAT64_MULTI_ARRAY: multi_array}[msgtype]
 
 
+#: RIHS01 hashes of the Jazzy definitions the direct decoders follow (tested against the
+#: type store's, so they cannot drift; comparing against these needs no type store)
+JAZZY_HASHES = {
+    ODOMETRY: 'RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0',
+    WRENCH_STAMPED: 'RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77',
+    FLOAT64: 'RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a',
+    FLOAT64_MULTI_ARRAY:
+        'RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f',
+}
+
 #: the types decoded directly, and their decoder factories
 FAST_TYPES: dict[str, Callable[[], Callable[[bytes], Any]]] = {
     ODOMETRY: _Odometry, WRENCH_STAMPED: lambda: _wrench, FLOAT64: lambda: _float64,
@@ -302,7 +312,7 @@ def decoder(msgtype: str, type_hash: str = '', fast: bool = True) -> Callable[[b
     """
     generic = _generic(msgtype)
     direct = FAST_TYPES[msgtype]()
-    if not fast or (type_hash and type_hash != msgdef(msgtype)[1]):
+    if not fast or (type_hash and type_hash != JAZZY_HASHES[msgtype]):
         return generic
 
     def decode(data: bytes) -> Any:

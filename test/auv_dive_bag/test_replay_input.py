@@ -156,6 +156,13 @@ def test_malformed_message_fails_as_rosbags_does() -> None:
     assert type(fast_exc.value) is type(slow_exc.value)
 
 
+def test_direct_decoders_follow_the_jazzy_definitions() -> None:
+    from auv_dive_bag.msgdefs import msgdef
+    assert set(rin.JAZZY_HASHES) == set(rin.FAST_TYPES) == set(TYPES)
+    for msgtype, rihs in rin.JAZZY_HASHES.items():
+        assert msgdef(msgtype)[1] == rihs, msgtype
+
+
 def test_other_type_hash_is_decoded_by_rosbags() -> None:
     decode = rin.decoder(rin.FLOAT64, 'RIHS01_' + '0' * 64)
     assert decode.__name__ == 'float64'             # the rosbags path, not the direct one
