@@ -50,7 +50,6 @@ def _info(args: argparse.Namespace) -> int:
 
 def _check(bag: object) -> int:
     """Read every record, verify chunk and summary CRCs; 0 intact, 1 damaged."""
-
     path = bag.mcap_path      # type: ignore[attr-defined]
     res = ScanResult(offsets=list(bag.scan.offsets))    # type: ignore[attr-defined]
     n = sum(1 for rec in iter_records(path, res) if type(rec).__name__ == 'Message')

@@ -65,7 +65,6 @@ def _nearest(keys: np.ndarray, ns: int, limit: int) -> int | None:
 def _internals(bag: Bag, cmd_order: list[int]
                ) -> tuple[tuple[str, ...], dict[int, np.ndarray], dict[int, dict[str, float]]]:
     """Law internals and node labels by state stamp (ns); see the module doc."""
-
     rows: dict[int, np.ndarray] = {}
     extra: dict[int, dict[str, float]] = {}
     names: tuple[str, ...] = ()
@@ -98,7 +97,6 @@ def run_log_from_bag(bag: str | os.PathLike[str] | Bag, label: str = '') -> Any:
     Raises:
         MissingTopicsError: ``odom`` or ``cmd/pitch_torque`` missing (named).
     """
-
     bag = bag if isinstance(bag, Bag) else open_bag(bag)
     need = bag.require([ODOM, CMD])
     cmds: dict[int, float] = {}
@@ -247,7 +245,6 @@ def _note_missing_commands(log: Any, no_cmd: list[float]) -> None:
 
 def _reference(bag: Bag, cfg: Any) -> Any:
     """Return the sinusoid the controller followed (node file if embedded, else scenario)."""
-
     if has_node_parameters(bag):
         node = node_parameters(bag)
         if node['reference.mode'] != 'sinusoid':
@@ -312,7 +309,6 @@ def report(bags: list[str | os.PathLike[str]], out_dir: str | os.PathLike[str] |
     the embedded scenario's (see :func:`effective_transient` for runs shorter than it).
     Returns (table, plot paths).
     """
-
     logs = {}
     for path in bags:
         bag = open_bag(path)
