@@ -22,6 +22,7 @@ from auv_dive_ros import conversions as cv
 from auv_dive_ros import contract
 from ros_probe import Probe
 from auv_dive_bringup.processes import start_node
+from auv_dive_bag.reader import open_bag
 
 pytestmark = pytest.mark.ros
 
@@ -167,7 +168,6 @@ def test_bringup_under_a_namespace(tmp_path: Path, ros_env: dict, capsys) -> Non
                          '--namespace', '/auv1'])
     out = capsys.readouterr().out
     assert code == 0, out
-    from auv_dive_bag.reader import open_bag
     bag = open_bag(tmp_path / 'run' / 'bag')
     counts = {t: i.count for t, i in bag.topics.items()}
     # /clock and /diagnostics stay absolute; the vehicle's topics move with the namespace.
@@ -229,7 +229,6 @@ def test_ctrl_c_stops_the_bringup_cleanly(tmp_path: Path, ros_env: dict) -> None
         assert f'  {label}: ok' in out, out
     assert 'INTERRUPTED' in out
     _no_tracebacks(run)
-    from auv_dive_bag.reader import open_bag
     bag = open_bag(run / 'bag', strict=True)       # finished: summary and footer written
     assert bag.finished and bag.topics['/odom'].count > 100
     assert (run / 'bag' / 'metadata.yaml').exists()
@@ -237,7 +236,6 @@ def test_ctrl_c_stops_the_bringup_cleanly(tmp_path: Path, ros_env: dict) -> None
 
 def _vehicle_errors(bag_dir: Path, ns: str) -> tuple[int, float, float]:
     """(states, RMS e_z after 2 s, mean z_d) of one vehicle's controller/internals."""
-    from auv_dive_bag.reader import open_bag
     rows = []
     for _, msg in open_bag(bag_dir).decoded([f'{ns}/controller/internals']):
         labels = msg.layout.dim[0].label.split(',')
@@ -248,14 +246,6 @@ def _vehicle_errors(bag_dir: Path, ns: str) -> tuple[int, float, float]:
     return len(arr), float(np.sqrt(np.mean(late[:, 1] ** 2))), float(np.mean(arr[:, 2]))
 
 
-def _simulator_can_share_the_clock() -> bool:
-    from auv_dive_sim import node as sim_node
-    return bringup_plan.PUBLISH_CLOCK_PARAM in {p.name for p in sim_node.NODE_PARAMS}
-
-
-@pytest.mark.xfail(not _simulator_can_share_the_clock(), strict=True,
-                   reason="needs the simulator parameter 'publish_clock' (simnode) so only "
-                          "one of the two simulators publishes /clock")
 def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> None:
     plan = bringup_plan.plan_run(bringup_plan.RunOptions(
         out=tmp_path / 'run', duration=8.0, vehicles=('auv1', 'auv2'),
@@ -264,7 +254,6 @@ def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> Non
                                                                0.0]}}}))
     result, procs = bringup.run_plan(plan)
     assert result.ok, (result.failure, {k: p.output()[-2000:] for k, p in procs.items()})
-    from auv_dive_bag.reader import open_bag
     counts = {t: i.count for t, i in open_bag(plan.bag).topics.items()}
     for ns in ('/auv1', '/auv2'):
         assert counts[f'{ns}/odom'] == 401 and counts[f'{ns}/cmd/pitch_torque'] == 401, counts
