@@ -24,15 +24,21 @@ from auv_dive_core.backend import V
 __all__ = ['DepthFilter', 'DepthFilterState', 'complementary_step', 'depth_filter_step']
 
 
-def complementary_step(z_f: V, zdot_prev: V, z: V, z_dot: V, omega: float, dt: float) -> V:
+def complementary_step(z_f: V, zdot_prev: V, z: V, z_dot: V, omega: float, dt: float,
+                       gain: float | None = None) -> V:
     """
     Advance the filtered depth ``z_f`` (m) by one step of ``dt`` s.
 
     ``zdot_prev``/``z_dot``: measured depth rate at the previous/this step (m/s);
     ``z``: measured depth (m); ``omega``: crossover (rad/s). Floats or numpy arrays.
+    ``gain``: the correction gain to use instead of the implicit ``omega dt / (1 + omega
+    dt)`` (the exact ``1 - exp(-omega dt)`` of ``discretisation: exact``).
     """
     zp = z_f + 0.5 * dt * (zdot_prev + z_dot)
-    a = omega * dt / (1.0 + omega * dt)
+    if gain is None:
+        a = omega * dt / (1.0 + omega * dt)
+    else:
+        a = gain
     out: V = zp + a * (z - zp)    # (numpy types float * array as Any)
     return out
 
@@ -46,17 +52,20 @@ class DepthFilterState(NamedTuple, Generic[V]):
 
 
 def depth_filter_step(s: DepthFilterState[V], z: V, z_dot: V, omega: float, dt: float,
-                      enabled: bool) -> tuple[DepthFilterState[V], V]:
+                      enabled: bool, gain: float | None = None
+                      ) -> tuple[DepthFilterState[V], V]:
     """
     One filter step: return ``(new_state, depth the law uses)``.
 
     The depth used is ``z_f`` when ``enabled`` (the first enabled step starts at the
     measured ``z``), else ``z`` unchanged. Once initialised, ``zdot_prev`` is recorded
-    on every step, also while disabled (re-enabling continues from it).
+    on every step, also while disabled (re-enabling continues from it). ``gain``: see
+    :func:`complementary_step`.
     """
     if not enabled:        # zdot_prev is read only once initialised: no copy needed before
         return (DepthFilterState(s.z_f, z_dot, True) if s.initialised else s), z
-    z_f = complementary_step(s.z_f, s.zdot_prev, z, z_dot, omega, dt) if s.initialised else z
+    z_f = (complementary_step(s.z_f, s.zdot_prev, z, z_dot, omega, dt, gain)
+           if s.initialised else z)
     return DepthFilterState(z_f, z_dot, True), z_f
 
 

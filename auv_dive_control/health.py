@@ -22,6 +22,8 @@ reason                 level    when
 ``restarted``          WARN     a new episode began (source restart or switch)
 ``repeated``           WARN     repeated stamps (held)
 ``rejected_setpoint``  WARN     a non-finite depth set-point was ignored
+``infeasible_reference`` WARN   the law reports the reference unflyable (the governor had
+                                to move it, or the loop is limited with a large error)
 ``ok``                 OK       the law steps on fresh states and commands go out
 =====================  =======  ==========================================================
 
@@ -41,7 +43,7 @@ OK, WARN, ERROR = 0, 1, 2
 
 #: event-like WARN reasons, in reporting order, and their stable text
 WARN_REASONS = ('second_publisher', 'flood', 'timer_starvation', 'restarted', 'repeated',
-                'rejected_setpoint')
+                'rejected_setpoint', 'infeasible_reference')
 REASON_TEXT = {
     'inactive': 'inactive: not commanding (lifecycle)',
     'no_clock': 'no clock: use_sim_time is set and no /clock arrives',
@@ -53,6 +55,8 @@ REASON_TEXT = {
     'restarted': 'state source restarted: new episode',
     'repeated': 'repeated state stamps: command held',
     'rejected_setpoint': 'non-finite depth set-point ignored',
+    'infeasible_reference': 'reference infeasible: the vehicle cannot fly it (shaped, or the '
+                            'loop is limited)',
     'ok': 'controlling',
 }
 

@@ -43,6 +43,7 @@ one per safe command (``t`` = the command's time, ``safe`` = 1, the law's last i
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, Callable, Hashable, Mapping, NamedTuple
 
 import numpy as np
@@ -52,7 +53,8 @@ from auv_dive_control.health import (DiagnosticsGate, HealthFacts, HealthReport,
                                      evaluate)
 from auv_dive_control.laws import Controller, make_controller
 from auv_dive_control.params import ControllerParams
-from auv_dive_control.reference import Reference, ReferenceSource, SinusoidReference
+from auv_dive_control.reference import (Reference, ReferenceSource, ShapedReference,
+                                        SinusoidReference)
 from auv_dive_control.runtime_config import RuntimeConfig
 from auv_dive_control.state import VehicleState
 from auv_dive_control.supervisor import (ACCEPTED_KINDS, HOLD_KINDS, KIND_TEXT,
@@ -135,7 +137,7 @@ class ControllerRuntime:
         self.reference = ReferenceSource(
             c.reference_mode, SinusoidReference(c.reference_mean, c.reference_amplitude,
                                                 c.reference_omega),
-            c.prefilter_omega, function=reference)
+            c.prefilter_omega, function=reference, stage=c.stage)
         self.supervisor = StateSupervisor(c.supervisor)
         self._log = log or _no_log
         self._throttle = Throttle(_LOG_PERIOD)
@@ -168,6 +170,10 @@ class ControllerRuntime:
         self._latched: tuple[int, str, str] | None = None
         self._setpoint_rejects = 0
         self.publishers = -1              # matched state publishers (graph), -1 unknown
+        names = tuple(law.internal_names)
+        self._infeasible = names.index('infeasible') + 6 if 'infeasible' in names else -1
+        self._dt_max = self._check_period(c)
+        self._stage_params: object = None     # the law params the stage's limits are from
 
     @classmethod
     def from_params(cls, law_params: ControllerParams | Mapping[str, Any],
@@ -328,7 +334,7 @@ class ControllerRuntime:
         if pending is None:
             return Command(self._tau, stamp_ns, False, False, None)
         self._pending = None
-        return self._step_command(pending[0], pending[1], stamp_ns)
+        return self._step_command(pending[0], pending[1], stamp_ns, now)
 
     def check(self, now: float) -> None:
         """Enter the safe state if no state was accepted within ``state_timeout``."""
@@ -388,15 +394,41 @@ class ControllerRuntime:
         if config.lockstep != self.config.lockstep:
             msg = f'lockstep is read-only on a running controller (is {self.config.lockstep})'
             raise ParameterError(msg)
+        self._dt_max = self._check_period(config)
         self.config = config
         self._period = config.period
         self._check_achieved = config.use_achieved_torque
         ref = self.reference
+        ref.stage.config = config.stage
+        self._stage_params = None
         ref.set_mode(config.reference_mode)
         ref.sinusoid = SinusoidReference(config.reference_mean, config.reference_amplitude,
                                          config.reference_omega)
         ref.set_prefilter_omega(config.prefilter_omega)
         self.supervisor.config = config.supervisor
+
+    def _sync_stage(self) -> None:
+        """Give the governor the law's pitch and rate limits (``governor.limits: law``)."""
+        params = self.law.params
+        self._stage_params = params
+        cfg = self.config.stage
+        if self.config.governor_limits == 'law':
+            values = params.values
+            th = float(values.get('theta_max', cfg.theta_max))
+            qm = float(values.get('q_max', cfg.q_max))
+            if (th, qm) != (cfg.theta_max, cfg.q_max):
+                cfg = replace(cfg, theta_max=th, q_max=qm)
+        self.reference.stage.config = cfg
+
+    def _check_period(self, config: RuntimeConfig) -> float:
+        """Return the longest step dt; ParameterError if the rate is too slow for the law."""
+        limit = getattr(self.law, 'max_period', math.inf)
+        if config.period > limit * (1.0 + 1e-9):
+            msg = (f'rate_hz {config.rate_hz:g} Hz is too slow for law '
+                   f'{self.law.params.law!r}: its control period must be <= {limit:.3g} s '
+                   f'(rate_hz >= {1.0 / limit:.3g} Hz)')
+            raise ParameterError(msg)
+        return min(_DT_MAX * config.period, limit)
 
     # -- health -----------------------------------------------------------------------
     def poll_health(self, now: float) -> bool:
@@ -482,7 +514,7 @@ class ControllerRuntime:
                 self._track(stamp_ns, state)
             return None
         if lockstep:
-            return self._step_command(stamp_ns, state, stamp_ns)
+            return self._step_command(stamp_ns, state, stamp_ns, receive_time)
         if self._pending is not None:
             self.coalesced += 1
         self._pending = (stamp_ns, state)
@@ -580,7 +612,7 @@ class ControllerRuntime:
         if last is None or self._new_episode:
             self._new_episode = False
             return p
-        return min(max((stamp_ns - last) * 1e-9, _DT_MIN * p), _DT_MAX * p)
+        return min(max((stamp_ns - last) * 1e-9, _DT_MIN * p), self._dt_max)
 
     def _law_state(self, state: VehicleState) -> VehicleState:
         if not self.config.use_achieved_torque:
@@ -589,7 +621,8 @@ class ControllerRuntime:
             return state._replace(tau_achieved=self._tau_achieved)
         return state
 
-    def _step_command(self, state_ns: int, state: VehicleState, stamp_ns: int) -> Command:
+    def _step_command(self, state_ns: int, state: VehicleState, stamp_ns: int,
+                      now: float) -> Command:
         """Step the law on ``state`` and build the command stamped ``stamp_ns``."""
         if self._frozen:
             self._freeze(False)
@@ -599,17 +632,25 @@ class ControllerRuntime:
             self._new_episode = False
             dt = p
         else:
-            dt = min(max((state_ns - last) * 1e-9, _DT_MIN * p), _DT_MAX * p)
+            dt = min(max((state_ns - last) * 1e-9, _DT_MIN * p), self._dt_max)
         t = state.t
         reference = self.reference
-        ref = (reference.sinusoid(t) if reference.mode == 'sinusoid' and
-               reference.function is None else reference.at(t, float(state.eta[2]), dt))
+        eta = state.eta
+        raw = (reference.sinusoid(t) if reference.mode == 'sinusoid' and
+               reference.function is None else reference.at(t, float(eta[2]), dt))
+        if self.law.params is not self._stage_params:
+            self._sync_stage()
+        shaped: ShapedReference = reference.shape(raw, float(eta[2]), float(state.z_dot),
+                                                  float(state.nu[0]), dt)
+        ref = Reference(shaped.z_d, shaped.z_d_dot, shaped.z_d_ddot)
         law = self.law
         tau = law.step(self._law_state(state) if self._check_achieved or
-                       state.tau_achieved is not None else state, ref, dt)
+                       state.tau_achieved is not None else state, shaped, dt)
         row = np.empty(self._n_row)
         row[:6] = (t, ref.z_d, ref.z_d_dot, ref.z_d_ddot, tau, 0.0)
         row[6:] = law.internals()
+        if self._infeasible >= 0 and row[self._infeasible] > 0.5:
+            self._event('infeasible_reference', now)    # a WARN while it lasts (warn_hold)
         if not math.isfinite(row.dot(row)):      # NaN, Inf (or |x| > 1e154: a runaway)
             law.reset()
             self._new_episode = True

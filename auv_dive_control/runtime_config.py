@@ -13,13 +13,15 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 from auv_dive_control.errors import ParameterError
-from auv_dive_control.reference import REFERENCE_MODES
+from auv_dive_control.reference import REFERENCE_MODES, StageConfig
 from auv_dive_control.supervisor import SupervisorConfig
 
-__all__ = ['RuntimeParam', 'RUNTIME_PARAMS', 'RuntimeConfig', 'ESTIMATE_POLICIES']
+__all__ = ['RuntimeParam', 'RUNTIME_PARAMS', 'RuntimeConfig', 'ESTIMATE_POLICIES',
+           'GOVERNOR_LIMITS']
 
 _INF = math.inf
 ESTIMATE_POLICIES = ('reset', 'keep')
+GOVERNOR_LIMITS = ('law', 'param')
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,26 @@ def _sup(name: str, desc: str, lo: float, hi: float, unit: str, excl: bool = Fal
          kind: type = float) -> RuntimeParam:
     default = getattr(SupervisorConfig(), name)
     return RuntimeParam(f'supervisor.{name}', kind(default), kind, desc, lo, hi, unit, excl)
+
+
+#: ROS names of the reference-stage parameters -> StageConfig fields
+_STAGE_NAMES = {'envelope.enabled': 'envelope', 'envelope.z_min': 'z_min',
+                'envelope.z_max': 'z_max', 'envelope.margin': 'margin',
+                'governor.enabled': 'governor', 'governor.omega': 'omega',
+                'governor.rate_fraction': 'rate_fraction',
+                'governor.accel_fraction': 'accel_fraction',
+                'governor.theta_max': 'theta_max', 'governor.q_max': 'q_max',
+                'governor.bumpless': 'bumpless', 'governor.speed_tau': 'speed_tau',
+                'governor.u_min': 'u_min'}
+
+
+def _stage(name: str, desc: str, lo: float = -_INF, hi: float = _INF, unit: str = '',
+           excl: bool = False) -> RuntimeParam:
+    default = getattr(StageConfig(), _STAGE_NAMES[name])
+    kind = type(default)
+    if kind is bool:
+        return RuntimeParam(name, default, bool, desc)
+    return RuntimeParam(name, float(default), float, desc, lo, hi, unit, excl)
 
 
 RUNTIME_PARAMS: tuple[RuntimeParam, ...] = (
@@ -76,6 +98,38 @@ RUNTIME_PARAMS: tuple[RuntimeParam, ...] = (
     RuntimeParam('health.flood_ratio', 4.0, float, 'states arriving faster than this times '
                  'rate_hz are a flood (reported; coalesced in free-running)', 1.0, 1e6, '',
                  True),
+    _stage('envelope.enabled', 'depth envelope: the reference is kept envelope.margin inside '
+           '[envelope.z_min, envelope.z_max] and the laws\' pitch barrier keeps the vehicle '
+           'there'),
+    _stage('envelope.z_min', 'minimum depth of the envelope (the default keeps the vehicle '
+           'below the surface)', -1e4, 1e5, 'm'),
+    _stage('envelope.z_max', 'maximum depth of the envelope', -1e4, 1e5, 'm'),
+    _stage('envelope.margin', 'the reference is kept this far inside the envelope', 0.0, 1e4,
+           'm'),
+    _stage('governor.enabled', 'reference governor: shape the reference to what the vehicle '
+           'can fly (depth rate <= governor.rate_fraction u sin(governor.theta_max), '
+           'acceleration <= governor.accel_fraction u governor.q_max, u the measured speed); '
+           'a feasible reference passes unchanged'),
+    _stage('governor.omega', 'bandwidth of the (critically damped) governor', 0.0, 100.0,
+           'rad/s', True),
+    _stage('governor.rate_fraction', 'fraction of u sin(theta_max) allowed as depth rate',
+           0.0, 1.0, '', True),
+    _stage('governor.accel_fraction', 'fraction of u q_max allowed as depth acceleration',
+           0.0, 10.0, '', True),
+    RuntimeParam('governor.limits', 'law', str, "'law' = the governor assumes the law's "
+                 "theta_max and q_max (governor.theta_max / governor.q_max for a law without "
+                 "one); 'param' = always governor.theta_max and governor.q_max",
+                 choices=GOVERNOR_LIMITS),
+    _stage('governor.theta_max', 'pitch limit the governor assumes (see governor.limits)',
+           0.0, math.pi / 2, 'rad', True),
+    _stage('governor.q_max', 'pitch-rate limit the governor assumes (see governor.limits)',
+           0.0, 100.0, 'rad/s', True),
+    _stage('governor.bumpless', 'the governor starts at the measured depth and depth rate '
+           '(else on the reference)'),
+    _stage('governor.speed_tau', 'time constant of the governor\'s surge-speed low-pass',
+           0.0, 1e3, 's'),
+    _stage('governor.u_min', 'floor of the surge speed the governor uses', 0.0, 1e2, 'm/s',
+           True),
     _sup('depth_min', 'lowest plausible depth (NED z, + down)', -1e4, 1e5, 'm'),
     _sup('depth_max', 'deepest plausible depth', -1e4, 1e5, 'm'),
     _sup('position_max', 'bound on |x|, |y|', 0.0, 1e12, 'm', True),
@@ -116,7 +170,9 @@ class RuntimeConfig:
     estimates_on_activate: str = 'keep'
     warn_hold: float = 2.0
     flood_ratio: float = 4.0
+    governor_limits: str = 'law'
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    stage: StageConfig = field(default_factory=StageConfig)
 
     def __post_init__(self) -> None:
         for name, value in self.values().items():
@@ -133,11 +189,13 @@ class RuntimeConfig:
         """Return the flat parameter dict (ROS names)."""
         out: dict[str, Any] = {}
         for f in fields(self):
-            if f.name == 'supervisor':
+            if f.name in ('supervisor', 'stage'):
                 continue
             out[_ROS_NAME.get(f.name, f.name)] = getattr(self, f.name)
         for f in fields(self.supervisor):
             out[f'supervisor.{f.name}'] = getattr(self.supervisor, f.name)
+        for name, attr in _STAGE_NAMES.items():
+            out[name] = getattr(self.stage, attr)
         return out
 
     @classmethod
@@ -154,6 +212,7 @@ class RuntimeConfig:
         base = base or cls()
         mine: dict[str, Any] = {}
         sup: dict[str, Any] = {}
+        stage: dict[str, Any] = {}
         for name, value in values.items():
             spec = _SPECS.get(name)
             if spec is None:
@@ -161,16 +220,20 @@ class RuntimeConfig:
             value = _coerce(spec, value)
             if name.startswith('supervisor.'):
                 sup[name.split('.', 1)[1]] = value
+            elif name in _STAGE_NAMES:
+                stage[_STAGE_NAMES[name]] = value
             else:
                 mine[_FIELD.get(name, name)] = value
-        return replace(base, supervisor=base.supervisor.replace(**sup), **mine)
+        return replace(base, supervisor=base.supervisor.replace(**sup),
+                       stage=replace(base.stage, **stage) if stage else base.stage, **mine)
 
 
 _ROS_NAME = {'reference_mode': 'reference.mode', 'reference_mean': 'reference.mean',
              'reference_amplitude': 'reference.amplitude',
              'reference_omega': 'reference.omega',
              'prefilter_omega': 'reference.prefilter_omega',
-             'warn_hold': 'health.warn_hold', 'flood_ratio': 'health.flood_ratio'}
+             'warn_hold': 'health.warn_hold', 'flood_ratio': 'health.flood_ratio',
+             'governor_limits': 'governor.limits'}
 _FIELD = {v: k for k, v in _ROS_NAME.items()}
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import builtins
 import math
+from operator import mul
 from typing import TYPE_CHECKING, Any, Protocol, Sequence, TypeVar, Union
 
 import numpy as np
@@ -102,6 +103,12 @@ class ArrayNamespace(Protocol[V]):
 
     def dot(self, w: np.ndarray, v: np.ndarray, /) -> V:
         """``w^T v`` over the leading axis of two per-vehicle vectors."""
+
+    def coeffs(self, w: np.ndarray, /) -> Any:
+        """Weights (k,) / (k, n) prepared for :meth:`lincomb` (a list of floats / the array)."""
+
+    def lincomb(self, w: Any, values: Sequence[V], /) -> V:
+        """``sum_i w[i] values[i]``: weights from :meth:`coeffs`, k per-vehicle scalars."""
 
     def full(self, value: float, /) -> V:
         """A per-vehicle scalar filled with ``value``."""
@@ -196,6 +203,17 @@ class ScalarBackend:
     def dot(w: np.ndarray, v: np.ndarray) -> float:
         """``w^T v`` over the leading axis: (k,), (k,) -> float."""
         return float(w @ v)
+
+    @staticmethod
+    def coeffs(w: np.ndarray) -> list[float]:
+        """(k,) weights as a list of Python floats (for :meth:`lincomb`)."""
+        out: list[float] = w.tolist()
+        return out
+
+    @staticmethod
+    def lincomb(w: list[float], values: Sequence[float]) -> float:
+        """``sum_i w[i] values[i]`` of k weights (:meth:`coeffs`) and k floats, in order."""
+        return float(sum(map(mul, w, values)))
 
     @staticmethod
     def full(value: float, k: int | None = None) -> Any:
@@ -362,6 +380,15 @@ class ArrayBackend:
             a = s
         out: np.ndarray = a[0]
         return out
+
+    @staticmethod
+    def coeffs(w: np.ndarray) -> np.ndarray:
+        """(k, n) weights for :meth:`lincomb` (the array itself)."""
+        return w
+
+    def lincomb(self, w: np.ndarray, values: Sequence[Any]) -> np.ndarray:
+        """``sum_i w[i] values[i]``: (k, n) weights, k (n,) arrays (fixed pairwise order)."""
+        return self.dot(w, self.stack(values))
 
     def full(self, value: float, k: int | None = None) -> np.ndarray:
         """A per-vehicle (n,) or (k, n) array filled with ``value``."""

@@ -20,7 +20,7 @@ import numpy as np
 from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws.registry import law_spec, schema, validate
 from auv_dive_control.laws.spec import ControllerParams, LawInputs, LawSpec
-from auv_dive_control.reference import Reference
+from auv_dive_control.reference import Reference, ShapedReference
 from auv_dive_control.state import VehicleState
 from auv_dive_core.backend import SCALAR, ArrayBackend, ArrayNamespace, batch
 
@@ -46,7 +46,8 @@ class Controller(Protocol):
     params: ControllerParams
     internal_names: tuple[str, ...]
 
-    def step(self, state: VehicleState, ref: Reference, dt: float) -> float: ...
+    def step(self, state: VehicleState, ref: Reference | ShapedReference,
+             dt: float) -> float: ...
 
     def reset(self) -> None: ...
 
@@ -77,6 +78,12 @@ class _Facade:
         self.params = params
         self._settings = spec.settings(params, xp)
         self.reset()
+
+    @property
+    def max_period(self) -> float:
+        """Longest control period (s) the law supports with its parameters (inf: any)."""
+        fn = self.spec.max_period
+        return math.inf if fn is None else float(fn(self._settings))
 
     def reset(self) -> None:
         """Restart from the law's initial state (estimates, filters); keep ``frozen``."""
@@ -140,8 +147,13 @@ class ScalarController(_Facade):
     def __init__(self, spec: LawSpec[Any, Any], params: ControllerParams) -> None:
         super().__init__(spec, params, SCALAR)
 
-    def step(self, state: VehicleState, ref: Reference, dt: float) -> float:
-        """Compute the pitch torque (N m) for ``state`` and advance the law by ``dt`` (s)."""
+    def step(self, state: VehicleState, ref: Reference | ShapedReference, dt: float) -> float:
+        """
+        Compute the pitch torque (N m) for ``state`` and advance the law by ``dt`` (s).
+
+        ``ref`` is a :class:`Reference` or the runtime's :class:`ShapedReference` (which
+        also carries the depth envelope and the governor's shift to the law).
+        """
         nu = np.array(state.nu, dtype=float)              # a copy the law may keep
         eta = state.eta if type(state.eta) is np.ndarray else np.asarray(state.eta, float)
         if nu.shape != (6,) or eta.shape != (6,):
@@ -154,8 +166,17 @@ class ScalarController(_Facade):
                 and dt > 0.0):
             _reject(state, ref, dt)
         ach = state.tau_achieved
-        inputs = LawInputs(el[2], el[3], el[4], nl[0], nl[2], nl[4], z_dot, nu, z_d, z_d_dot,
-                           z_d_ddot, None if ach is None else float(ach), self._frozen)
+        if type(ref) is ShapedReference:
+            shift = float(ref.z_d_shift)
+            if not math.isfinite(shift):
+                _reject(state, ref, dt)
+            inputs = LawInputs(el[2], el[3], el[4], nl[0], nl[2], nl[4], z_dot, nu, z_d,
+                               z_d_dot, z_d_ddot, None if ach is None else float(ach),
+                               self._frozen, float(ref.z_min), float(ref.z_max), shift)
+        else:
+            inputs = LawInputs(el[2], el[3], el[4], nl[0], nl[2], nl[4], z_dot, nu, z_d,
+                               z_d_dot, z_d_ddot, None if ach is None else float(ach),
+                               self._frozen)
         self._state, tau, self._last = self.spec.step(self._settings, self._state, inputs, dt,
                                                       SCALAR)
         return float(tau)
@@ -165,11 +186,13 @@ class ScalarController(_Facade):
         return np.array(self._last, dtype=float)
 
 
-def _reject(state: VehicleState, ref: Reference, dt: float) -> None:
+def _reject(state: VehicleState, ref: Reference | ShapedReference, dt: float) -> None:
     """Raise ValueError naming the first non-finite input (nothing has changed yet)."""
     fields: dict[str, Any] = {'eta': state.eta, 'nu': state.nu, 'z_dot': state.z_dot,
                               'z_d': ref.z_d, 'z_d_dot': ref.z_d_dot,
                               'z_d_ddot': ref.z_d_ddot, 'dt': dt}
+    if type(ref) is ShapedReference:
+        fields['z_d_shift'] = ref.z_d_shift
     for name, value in fields.items():
         if not np.all(np.isfinite(value)):
             msg = f'controller input {name} is not finite: {value}'
@@ -186,8 +209,9 @@ class BatchController(_Facade):
         self.n: int = xp.n
         super().__init__(spec, params, xp)
 
-    def step(self, eta: np.ndarray, nu: np.ndarray, z_dot: np.ndarray, ref: Reference,
-             dt: float, tau_achieved: np.ndarray | None = None) -> np.ndarray:
+    def step(self, eta: np.ndarray, nu: np.ndarray, z_dot: np.ndarray,
+             ref: Reference | ShapedReference, dt: float,
+             tau_achieved: np.ndarray | None = None) -> np.ndarray:
         """Pitch torques (n,) N m for the n states; advance every vehicle's law by dt."""
         n = self.n
         eta = np.array(eta, dtype=float)
@@ -203,8 +227,18 @@ class BatchController(_Facade):
         dt = float(dt)
         _check_finite_batch(eta, nu, z_dot, z_d, z_d_dot, z_d_ddot, dt)
         ach = None if tau_achieved is None else xp.scalar(tau_achieved)
-        inputs = LawInputs(eta[2], eta[3], eta[4], nu[0], nu[2], nu[4], z_dot, nu, z_d,
-                           z_d_dot, z_d_ddot, ach, self._frozen)
+        if type(ref) is ShapedReference:
+            shift = xp.scalar(ref.z_d_shift)
+            if not math.isfinite(float(shift.sum())):
+                bad = int(np.argwhere(~np.isfinite(shift))[0, 0])
+                msg = f'controller input z_d_shift is not finite (first at index ({bad},))'
+                raise ValueError(msg)
+            inputs = LawInputs(eta[2], eta[3], eta[4], nu[0], nu[2], nu[4], z_dot, nu, z_d,
+                               z_d_dot, z_d_ddot, ach, self._frozen, _bound(xp, ref.z_min),
+                               _bound(xp, ref.z_max), shift)
+        else:
+            inputs = LawInputs(eta[2], eta[3], eta[4], nu[0], nu[2], nu[4], z_dot, nu, z_d,
+                               z_d_dot, z_d_ddot, ach, self._frozen)
         self._state, tau, self._last = self.spec.step(self._settings, self._state, inputs, dt,
                                                       xp)
         return np.array(np.broadcast_to(tau, (n,)), dtype=float)
@@ -225,6 +259,11 @@ class BatchController(_Facade):
         out = np.empty(self.n)
         out[...] = self._last[i]                        # broadcasts floats, casts masks
         return out
+
+
+def _bound(xp: ArrayNamespace[Any], value: Any) -> float | np.ndarray:
+    """An envelope bound: a float shared by the batch, or one per vehicle ((n,) array)."""
+    return float(value) if np.ndim(value) == 0 else xp.scalar(value)
 
 
 def _check_finite_batch(eta: np.ndarray, nu: np.ndarray, z_dot: np.ndarray, z_d: np.ndarray,

@@ -8,7 +8,8 @@ cancels the *assumed* pitch dynamics
 ``rho q' = M(x) + tau``,  ``M = Mqq q|q| + Muq u q + Muw u w + Mww w|w| - zgW sin(theta)``
 
 with ``tau = -M_nom(x) + rho_nom q_d' - k3 e_q - e_theta`` (all ``model.*`` parameters are
-the coefficients the controller assumes; the plant may differ).
+the coefficients the controller assumes; the plant may differ). Shipped with robust's
+exact, rate-fed-forward command filters (any control rate) and the envelope barrier.
 """
 from __future__ import annotations
 
@@ -16,8 +17,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinSettings, KinState,
-                                              compensate, kin_initial, kin_settings,
-                                              kinematics)
+                                              compensate, kin_check, kin_initial,
+                                              kin_settings, kinematics, period_error)
 from auv_dive_control.laws.spec import (ControllerParams, LawInputs, LawSpec, ParamSpec,
                                         float_param, positive, with_defaults)
 from auv_dive_core.backend import ArrayNamespace, V
@@ -54,8 +55,19 @@ class NominalSettings:
 def settings(params: ControllerParams, xp: ArrayNamespace[Any]) -> NominalSettings:
     """Unpack validated parameters once."""
     v = params.values
-    return NominalSettings(kin_settings(v), v['model.rho'], v['model.m_qq'], v['model.m_uq'],
-                           v['model.m_uw'], v['model.m_ww'], v['model.zg_w'])
+    return NominalSettings(kin_settings(v, v['model.rho']), v['model.rho'], v['model.m_qq'],
+                           v['model.m_uq'], v['model.m_uw'], v['model.m_ww'], v['model.zg_w'])
+
+
+def max_period(s: NominalSettings) -> float:
+    """
+    Longest control period, s: ``1.25 model.rho / k3``.
+
+    The sampled pitch-rate loop ``rho e_q+ = rho e_q - k3 T e_q`` (torque held over T)
+    has the discrete gain ``k3 T / rho``; the law keeps its accuracy up to about 1.2
+    (the filters are exact, so nothing else limits the rate).
+    """
+    return 1.25 * s.rho / s.kin.k3
 
 
 def initial(s: NominalSettings, xp: ArrayNamespace[V]) -> KinState[V]:
@@ -75,6 +87,8 @@ def step(s: NominalSettings, k: KinState[V], inp: LawInputs[V], dt: float,
          xp: ArrayNamespace[V]) -> tuple[KinState[V], V, tuple[V | float, ...]]:
     """One control step: torque (N m, clipped at tau_max), new state and internals."""
     ks = s.kin
+    if dt > max_period(s) * (1.0 + 1e-9):
+        raise period_error('backstepping', dt, max_period(s), '1.25 model.rho / k3')
     e_z = inp.z - inp.z_d
     o = kinematics(ks, k, inp, dt, xp, e_z, 0.0, 1.0)
     m_nom = nominal_moment(s, inp, xp)
@@ -92,12 +106,13 @@ def step(s: NominalSettings, k: KinState[V], inp: LawInputs[V], dt: float,
 
 _DEFAULTS: dict[str, Any] = {
     'k1': 0.6, 'k2': 1.5, 'k3': 20.0, 'derivatives': 'filter', 'compensated': True,
-    'theta_max': 0.6, 'q_max': 0.2, 'tau_max': 3.5,
+    'theta_max': 0.6, 'q_max': 0.2, 'tau_max': 3.5, 'discretisation': 'exact',
+    'filter.rate_feedforward': True, 'envelope.rate': 0.3,
 }
 
 LAW_SPECS = (
     LawSpec('backstepping', 'non-adaptive backstepping on the nominal Prestero pitch model '
             "(baseline), robust's kinematic gains and filters",
             with_defaults(KINEMATICS_PARAMS + _MODEL_PARAMS, _DEFAULTS), settings, initial,
-            step, NOMINAL_INTERNALS),
+            step, NOMINAL_INTERNALS, kin_check, max_period=max_period),
 )

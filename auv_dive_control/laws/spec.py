@@ -243,6 +243,13 @@ class LawInputs(NamedTuple, Generic[V]):
         pitch torque the fins made over the last period, N m, or None when unknown.
     frozen
         adaptation (estimates, integrators) held this step; filters keep running.
+    z_min, z_max
+        the depth envelope in force, m (``-inf``/``inf``: none), from the runtime's
+        reference stage (:class:`auv_dive_control.reference.ShapedReference`); the laws'
+        pitch barrier keeps the vehicle inside it.
+    z_d_shift
+        requested minus governed depth, m: how far the reference stage had to move the
+        reference (the laws' infeasibility report).
 
     """
 
@@ -259,6 +266,9 @@ class LawInputs(NamedTuple, Generic[V]):
     z_d_ddot: V
     tau_achieved: V | None = None
     frozen: bool = False
+    z_min: V | float = -_INF
+    z_max: V | float = _INF
+    z_d_shift: V | float = 0.0
 
 
 S = TypeVar('S')
@@ -300,6 +310,9 @@ class LawSpec(Generic[S, X]):
     params_file
         the shipped ROS params file, a name in ``config/`` (default
         ``controller_<name>.yaml``).
+    max_period
+        optional ``settings -> float``: the longest control period (s) the law supports
+        with these settings (``step`` raises ValueError beyond it); default unlimited.
 
     """
 
@@ -315,6 +328,7 @@ class LawSpec(Generic[S, X]):
     check: Callable[[Mapping[str, Any]], None] | None = None
     retune: Callable[[S, X, ArrayNamespace[Any]], X] | None = None
     params_file: str = field(default='')
+    max_period: Callable[[S], float] | None = None
 
     def __post_init__(self) -> None:
         if not self.params_file:

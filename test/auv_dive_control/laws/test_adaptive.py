@@ -20,6 +20,17 @@ from auv_dive_sim.remus100 import load_params
 
 P3 = Diving3Params.from_vehicle(load_params())
 
+# robust with the branches of the law before issue 11: Euler steps, the 68-entry basis
+# with eta'', the constant speed u0 and torque limit tau_max, no fin model, no learning, no
+# envelope barrier. The oracles below test those branches (still reachable by
+# configuration); the issue-11 branches have their own oracles in test_robust.py.
+LEGACY = {'discretisation': 'euler', 'filter.rate_feedforward': False, 'envelope.rate': 0.0,
+          'u0_source': 'param', 'authority': 'fixed', 'tau_max': 3.5,
+          'actuator_model': 'ideal', 'basis': 'paper', 'learning.enabled': False,
+          'learning.feedforward': 'state', 'learning.period': 0.0,
+          'saturation_adaptation': 'freeze', 'adapt.hold_on_clip': False,
+          'bias.depth_gamma': 0.0, 'w.max_norm': 50.0}
+
 
 def _state(t: float, z: float, theta: float, q: float, z_dot: float) -> VehicleState:
     return VehicleState(t, np.array([0.0, 0.0, z, 0.0, theta, 0.0]),
@@ -204,7 +215,7 @@ _NU = [1.5, 0.02, 0.05, 0.01, 0.03, 0.015]
 def test_weight_update_is_driven_by_v_q_with_leakage_gamma2(sign: int) -> None:
     """W' = Gamma1 [v_q phi + sign Gamma2 (W - W0)], v_q = e_q - xi_q (3.17)."""
     w0, g1, g2 = 0.01, 0.5, 0.3
-    c = make_controller({'law': 'robust', 'saturation_adaptation': 'none',
+    c = make_controller({'law': 'robust', **LEGACY, 'saturation_adaptation': 'none',
                          'projection': False, 'w.init': w0, 'w.gamma': g1, 'w.leak': g2,
                          'adapt.leakage_sign': sign, 'z_filter.enabled': False,
                          'bias.gamma': 0.0})
@@ -227,7 +238,7 @@ def test_weight_update_is_driven_by_v_q_with_leakage_gamma2(sign: int) -> None:
 def test_weight_and_L_projection_by_hand() -> None:
     """||W - W0|| <= w.max_norm by radial scaling; every L_hat clipped to [0, L_max]."""
     w0, g1, w_max, l_max = 0.01, 2.0, 0.001, 0.3
-    c = make_controller({'law': 'robust', 'saturation_adaptation': 'none', 'w.init': w0,
+    c = make_controller({'law': 'robust', **LEGACY, 'saturation_adaptation': 'none', 'w.init': w0,
                          'w.gamma': g1, 'w.max_norm': w_max, 'adapt.L_max': l_max,
                          'z_filter.enabled': False, 'bias.gamma': 0.0})
     _, nu_dot = _random_state(2)
@@ -245,7 +256,8 @@ def test_weight_and_L_projection_by_hand() -> None:
     assert l1_cand > l_max
     assert v['L1'] == l_max and v['L4'] == l_max      # above the bound: clipped
     # lower bound: the printed '+alpha' pushes L_hat below L0 = 0.5, below zero
-    c = make_controller({'law': 'robust', 'adapt.leakage_sign': 1, 'adapt.alpha': [5.0] * 5,
+    c = make_controller({'law': 'robust', **LEGACY, 'adapt.leakage_sign': 1,
+                         'adapt.alpha': [5.0] * 5,
                          'adapt.L0': [0.5] * 5, 'z_filter.enabled': False})
     _set(c, L_hat=(0.0,) * 5)
     c.step(_vs(10.2, 0.05, 0.01, 0.0), Reference(10.0, 0.0, 0.0), DT)
@@ -255,7 +267,7 @@ def test_weight_and_L_projection_by_hand() -> None:
 
 
 def _rho_controller(**over) -> object:
-    c = make_controller({'law': 'robust', 'saturation_adaptation': 'none',
+    c = make_controller({'law': 'robust', **LEGACY, 'saturation_adaptation': 'none',
                          'z_filter.enabled': False, 'bias.gamma': 0.0, **over})
     _set(c, rho_hat=9.0, nu_prev=np.array(_NU))
     _set_kin(c, init=True, th_c=0.05, th_c_dot=0.01, q_c=0.02, q_c_dot=0.3, xi_q=0.04)
@@ -286,7 +298,8 @@ def test_torque_formula_315_with_the_gain_term_by_hand(gain_term: str) -> None:
     """tau = -k3 e_q - v_theta - W^T phi - L3 e_q / 2 - [L4 q_d' tanh(e_q q_d'/s2) | -rho q_d']
     - L5 tanh(e_q/s3); phi on the filtered backward difference of nu (eta'')."""
     k3, s2, s3, accel_tau = 20.0, 0.7, 0.8, 0.1
-    c = make_controller({'law': 'robust', 'gain_term': gain_term, 'sigma2': s2, 'sigma3': s3,
+    c = make_controller({'law': 'robust', **LEGACY, 'gain_term': gain_term, 'sigma2': s2,
+                         'sigma3': s3,
                          'tau_max': 1000.0, 'z_filter.enabled': False})
     w, nu_dot = _random_state(3)
     nu_prev = np.array(_NU) - 0.01
@@ -313,7 +326,9 @@ def test_torque_formula_315_with_the_gain_term_by_hand(gain_term: str) -> None:
 @pytest.mark.parametrize('case', ['inside', 'held', 'inward', 'bound', 'compensated'])
 def test_heave_bias_estimate_and_its_anti_windup_by_hand(case: str) -> None:
     """d_hat' = gamma_d [v_z - alpha_d (d_hat - d0)] held while theta_d0 is clipped and
-    d_hat' pushes it further out (not with compensated errors); |d_hat| <= bias.max."""
+    d_hat' pushes it further out, also with compensated errors (issue 11: the anti-windup
+    was skipped there before, which let d_hat sit at its bound on raw dives);
+    |d_hat| <= bias.max."""
     gd, ad, d0, dmax, th_max, k1 = 0.5, 0.2, 0.05, 0.3, 0.6, 0.45
     d, e_z = 0.1, 0.2
     if case == 'held':
@@ -322,7 +337,7 @@ def test_heave_bias_estimate_and_its_anti_windup_by_hand(case: str) -> None:
         d0, ad, d, e_z = -0.3, 10.0, 0.3, 2.0
     elif case == 'bound':
         d, e_z = 0.299, 0.4
-    c = make_controller({'law': 'robust', 'compensated': case == 'compensated',
+    c = make_controller({'law': 'robust', **LEGACY, 'compensated': case == 'compensated',
                          'z_filter.enabled': False, 'saturation_adaptation': 'none',
                          'bias.gamma': gd, 'bias.alpha': ad, 'bias.init': d0,
                          'bias.max': dmax})
@@ -333,8 +348,8 @@ def test_heave_bias_estimate_and_its_anti_windup_by_hand(case: str) -> None:
     v = _ints(c)
     theta_d0 = (-0.1 + k1 * e_z + 0.0 + d) / U0          # (3.4) + d_hat, L_hat = 0
     dd = gd * (e_z - ad * (d - d0))
-    moving = abs(theta_d0) <= th_max or dd * theta_d0 < 0.0 or case == 'compensated'
-    assert moving == (case != 'held')
+    moving = abs(theta_d0) <= th_max or dd * theta_d0 < 0.0
+    assert moving == (case not in ('held', 'compensated'))
     assert (case in ('inside', 'bound')) == (abs(theta_d0) <= th_max)
     expect = _clip(d + DT * dd, -dmax, dmax) if moving else d
     if case == 'bound':
@@ -351,7 +366,7 @@ def _estimates(c) -> list:
 
 
 def _prepared(mode: str):
-    c = make_controller({'law': 'robust', 'saturation_adaptation': mode})
+    c = make_controller({'law': 'robust', **LEGACY, 'saturation_adaptation': mode})
     w, nu_dot = _random_state(4)
     _set(c, W_hat=w, nu_dot=nu_dot, L_hat=(0.3, 0.2, 0.4, 0.6, 0.5), rho_hat=9.0, d_hat=0.1)
     return c
@@ -374,7 +389,10 @@ def test_saturation_adaptation_modes(mode: str) -> None:
     if mode == 'freeze':
         assert v['adapting'] == 0.0 and not any(moved)
     else:
-        assert v['adapting'] == 1.0 and all(moved), moved
+        # L, rho, W move; d_hat holds: theta_d0 (0.68 rad) is clipped at 0.6 and its
+        # update would push it further out (the anti-windup, also when compensated)
+        assert v['adapting'] == 1.0 and v['theta_clipped'] == 1.0
+        assert moved == [True, True, True, False], moved
     if mode == 'compensate':                       # the deficit drives xi_q
         c.step(_GENTLE, Reference(10.0, 0.0, 0.0), DT)
         np.testing.assert_allclose(_ints(c)['xi_q'],
@@ -404,7 +422,7 @@ def test_freeze_holds_every_estimate_filters_keep_running() -> None:
 @pytest.mark.parametrize('law', ['paper', 'robust'])
 def test_internals_are_consistent(law: str) -> None:
     """e = measured - filtered command, tau_cmd = clip(tau_raw), W_phi with the kron basis."""
-    c = make_controller({'law': law})
+    c = make_controller({'law': law, **(LEGACY if law == 'robust' else {})})
     rng = np.random.default_rng(0)
     ref = SinusoidReference()
     for k in range(60):

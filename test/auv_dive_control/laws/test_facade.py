@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from auv_dive_control.errors import ParameterError
+from auv_dive_control.laws.learning import EXTRA, PLANAR
 from auv_dive_control.laws import (ControllerSnapshot, law_names, make_batch_controller,
                                    make_controller, update_params, validate)
 from auv_dive_control.reference import Reference, SinusoidReference
@@ -215,6 +216,8 @@ def test_batch_reset_and_snapshot() -> None:
     np.testing.assert_array_equal(
         more, [batch.step(eta, nu, z_dot, ref(0.6 + 0.02 * k), 0.02) for k in range(10)])
     batch.reset()
-    np.testing.assert_array_equal(batch.state.W_hat, 0.02)
+    # the planar weights start at W0 = w.init in scaled units: W_hat = w.init / scale
+    scales = np.array([sc for _, sc in PLANAR + EXTRA])[:, None]
+    np.testing.assert_allclose(batch.state.W_hat * scales, 0.02, rtol=1e-15)
     np.testing.assert_array_equal(
         first, [batch.step(eta, nu, z_dot + 0.01 * k, ref(0.02 * k), 0.02) for k in range(30)])

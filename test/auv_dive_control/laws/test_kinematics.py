@@ -20,6 +20,15 @@ from auv_dive_control.state import VehicleState
 DT = 0.02
 U0 = 1.54
 
+# robust with the branches before issue 11 (Euler filters and compensating signals, no
+# fin model, constant u0 and tau_max): the old oracles below test them (exact steps:
+# test_robust.py)
+LEGACY = {'discretisation': 'euler', 'filter.rate_feedforward': False, 'envelope.rate': 0.0,
+          'u0_source': 'param', 'authority': 'fixed', 'tau_max': 3.5,
+          'actuator_model': 'ideal', 'basis': 'paper', 'learning.enabled': False,
+          'learning.feedforward': 'state', 'learning.period': 0.0,
+          'adapt.hold_on_clip': False, 'bias.depth_gamma': 0.0}
+
 
 def _state(z: float, theta: float, q: float, z_dot: float = 0.0,
            tau_achieved: float | None = None) -> VehicleState:
@@ -108,7 +117,7 @@ def test_compensated_errors_and_compensating_signals_by_hand() -> None:
     """
     k1, k2, k3, th_max, q_max, wt, wq = 0.45, 1.5, 20.0, 0.6, 0.2, 10.0, 20.0
     l1, l2, l3, l5, rho0, tau_max = 0.1, 0.05, 0.2, 0.3, 8.33, 3.5
-    c = make_controller({'law': 'robust', 'saturation_adaptation': 'compensate',
+    c = make_controller({'law': 'robust', **LEGACY, 'saturation_adaptation': 'compensate',
                          'z_filter.enabled': False, 'bias.gamma': 0.0,
                          'adapt.L0': [l1, l2, l3, 0.0, l5]})
     c.freeze(True)                   # estimates at their initial values (W = 0, rho = rho0)
@@ -165,7 +174,7 @@ def test_compensated_errors_and_compensating_signals_by_hand() -> None:
 
 
 def test_uncompensated_law_keeps_the_compensating_signals_at_zero() -> None:
-    c = make_controller({'law': 'robust', 'compensated': False,
+    c = make_controller({'law': 'robust', **LEGACY, 'compensated': False,
                          'saturation_adaptation': 'compensate'})
     for k in range(5):
         c.step(_state(14.0 - 0.1 * k, 0.0, 0.0, tau_achieved=1.0), Reference(10.0, 0.0, 0.0),

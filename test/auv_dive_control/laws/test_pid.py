@@ -1,12 +1,20 @@
 """Successive-loop PID baseline."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from auv_dive_control.laws import make_controller
 from auv_dive_control.reference import Reference
 from auv_dive_control.state import VehicleState
+
+
+# shipped gains (retuned in issue 11: kd_theta 25 -> 40, ki_z 0.05 -> 0.1) and the torque
+# limit from the speed: 0.92 |M_delta| u^2 delta_max at u = u_nominal = 1.54 m/s
+KI_Z, KD_TH = 0.1, 40.0
+TAU_LIM = 0.92 * 6.15 * 1.54 ** 2 * math.radians(15.0)
 
 
 def _s(z: float, theta: float, q: float, z_dot: float) -> VehicleState:
@@ -19,10 +27,10 @@ def test_first_step_by_hand_and_feedforward_switch() -> None:
     ref = Reference(10.0, 0.3, 0.0)
     tau = c.step(_s(10.2, 0.05, 0.01, 0.1), ref, 0.02)
     theta_d = -0.3 / 1.54 + 1.0 * 0.2 + 1.0 * (0.1 - 0.3)        # ff + kp e_z + kd e_z'
-    expect = -(40.0 * (0.05 - theta_d) + 25.0 * 0.01)
+    expect = -(40.0 * (0.05 - theta_d) + KD_TH * 0.01)
     np.testing.assert_allclose(c.internals()[c.internal_names.index('theta_d')], theta_d,
                                rtol=1e-14)
-    np.testing.assert_allclose(tau, min(max(expect, -3.5), 3.5), rtol=1e-14)
+    np.testing.assert_allclose(tau, min(max(expect, -TAU_LIM), TAU_LIM), rtol=1e-14)
     c2 = make_controller({'law': 'pid', 'feedforward': False})
     c2.step(_s(10.0, 0.0, 0.0, 0.3), ref, 0.02)
     assert c2.internals()[c2.internal_names.index('theta_d')] == 0.0
@@ -35,13 +43,14 @@ def test_anti_windup_holds_integrators_under_saturation() -> None:
     for _ in range(5000):        # 100 s stuck 5 m too deep, pitched nose down: saturates
         tau = c.step(_s(15.0, -0.5, 0.0, 0.0), ref, 0.02)
     v = dict(zip(names, c.internals()))
-    assert tau == 3.5 and v['saturated'] == 1.0 and v['theta_saturated'] == 1.0
+    np.testing.assert_allclose([tau, v['tau_limit']], TAU_LIM, rtol=1e-14)
+    assert tau == v['tau_limit'] and v['saturated'] == 1.0 and v['theta_saturated'] == 1.0
     # integrators froze instead of growing for 100 s
-    assert abs(v['I_z']) * 0.05 <= 0.3 + 1e-12 and v['I_z'] < 1.0
+    assert abs(v['I_z']) * KI_Z <= 0.3 + 1e-12 and v['I_z'] < 1.0
     assert abs(v['I_theta']) * 5.0 <= 3.0 + 1e-12
     # no wound-up integrator is left: at zero depth error and on the new pitch command
     # only the (clamped) pitch integrator acts, and it is within its clamp
-    theta_new = 0.05 * v['I_z']
+    theta_new = KI_Z * v['I_z']
     tau = c.step(_s(10.0, theta_new, 0.0, 0.0), ref, 0.02)
     assert abs(tau) <= 3.0 + 1e-9
 
@@ -91,9 +100,9 @@ def test_depth_integrator_clamp_by_hand() -> None:
     """I_z' = e_z, clamped at int_z_max / ki_z (contribution <= int_z_max), unsaturated."""
     c = make_controller({'law': 'pid'})
     ref = Reference(10.0, 0.0, 0.0)
-    i_z, lim = 0.0, 0.3 / 0.05
+    i_z, lim = 0.0, 0.3 / KI_Z
     for k in range(3500):
-        theta_d = 1.0 * 0.1 + 0.05 * i_z                 # kp_z e_z + ki_z I_z (no rates)
+        theta_d = 1.0 * 0.1 + KI_Z * i_z                 # kp_z e_z + ki_z I_z (no rates)
         c.step(_s(10.1, theta_d, 0.0, 0.0), ref, 0.02)
         v = _ints(c)
         np.testing.assert_allclose(v['theta_d'], theta_d, rtol=1e-12, err_msg=str(k))
@@ -109,8 +118,9 @@ def test_pitch_integrator_clamp_by_hand() -> None:
     ref = Reference(10.0, 0.0, 0.0)
     i_th, lim = 0.0, 3.0 / 5.0
     for _ in range(6500):
-        tau = c.step(_s(10.0, 0.005, 0.01, 0.0), ref, 0.02)
-        np.testing.assert_allclose(tau, -(40.0 * 0.005 + 5.0 * i_th + 25.0 * 0.01), rtol=1e-12)
+        tau = c.step(_s(10.0, 0.005, 0.005, 0.0), ref, 0.02)
+        np.testing.assert_allclose(tau, -(40.0 * 0.005 + 5.0 * i_th + KD_TH * 0.005),
+                                   rtol=1e-12)
         i_th = min(i_th + 0.02 * 0.005, lim)
     assert _ints(c)['I_theta'] == lim
 
@@ -120,12 +130,12 @@ def test_conditional_integration_holds_only_outward() -> None:
     ref = Reference(10.0, 0.0, 0.0)
     c = make_controller({'law': 'pid'})
     snap = c.get_state()
-    c.set_state(snap._replace(state=snap.state._replace(I_z=5.0)))
+    c.set_state(snap._replace(state=snap.state._replace(I_z=2.5)))
     c.step(_s(10.5, 0.0, 0.0, 0.0), ref, 0.02)          # theta_raw = 0.5 + 0.25 > 0.6
     v = _ints(c)
-    assert v['theta_saturated'] == 1.0 and v['I_z'] == 5.0
-    c.set_state(snap._replace(state=snap.state._replace(I_z=6.0)))
-    c.step(_s(9.95, 0.0, 0.0, 0.5), ref, 0.02)          # -0.05 + 0.3 + 0.5 = 0.75 > 0.6
+    assert v['theta_saturated'] == 1.0 and v['I_z'] == 2.5
+    c.set_state(snap._replace(state=snap.state._replace(I_z=2.5)))
+    c.step(_s(9.95, 0.0, 0.0, 0.5), ref, 0.02)          # -0.05 + 0.25 + 0.5 = 0.7 > 0.6
     v = _ints(c)
     assert v['theta_saturated'] == 1.0
-    np.testing.assert_allclose(v['I_z'], 6.0 - 0.02 * 0.05, rtol=1e-14)
+    np.testing.assert_allclose(v['I_z'], 2.5 - 0.02 * 0.05, rtol=1e-14)
