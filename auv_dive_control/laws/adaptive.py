@@ -509,8 +509,12 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
         dd = dd + (s.d1_gamma * (v_z * zeta - s.d_alpha * d1) * zeta
                    + d1 * z_rate * (1.0 / s.d_scale))
     kc = kin_constants(ks, dt) if exact else None
-    o = kinematics(ks, k, inp, dt, xp, e_z, s1, sig1, l1, l2, dl1, dl2, d_tot, dd,
-                   s.d_gamma, u0, z, z_rate, kc)
+    if exact and inp.frozen:     # held estimates: only d1_hat z'/scale moves theta_d0
+        o = kinematics(ks, k, inp, dt, xp, e_z, s1, sig1, l1, l2, 0.0, 0.0, d_tot,
+                       d1 * z_rate * (1.0 / s.d_scale), s.d_gamma, u0, z, z_rate, kc)
+    else:
+        o = kinematics(ks, k, inp, dt, xp, e_z, s1, sig1, l1, l2, dl1, dl2, d_tot, dd,
+                       s.d_gamma, u0, z, z_rate, kc)
     e_q, q_c_dot = o.e_q, o.q_c_dot
     v_q = e_q - k.xi_q
     # 3. the network
