@@ -125,12 +125,15 @@ class ControllerRuntime:
     log
         ``log(level, text)`` sink, level one of 'debug', 'info', 'warn', 'error';
         lines are per change and throttled (at most one per kind per 5 s).
+    active
+        start engaged (default) or inactive (a managed node after configure: nothing
+        is commanded until :meth:`activate`).
 
     """
 
     def __init__(self, law: Controller, config: RuntimeConfig | None = None, *,
                  reference: Callable[[float], Reference] | None = None,
-                 log: LogFn | None = None) -> None:
+                 log: LogFn | None = None, active: bool = True) -> None:
         self.law = law
         self.config = config or RuntimeConfig()
         c = self.config
@@ -146,7 +149,7 @@ class ControllerRuntime:
         self._n_row = len(self._names)
         self._period = c.period
         self._check_achieved = c.use_achieved_torque
-        self.facts = HealthFacts(lockstep=c.lockstep)
+        self.facts = HealthFacts(lockstep=c.lockstep, active=bool(active))
         self.counts: dict[str, int] = {}
         self.steps = 0
         self.restarts = 0
@@ -325,6 +328,7 @@ class ControllerRuntime:
             self.max_tick_gap = max(self.max_tick_gap, gap)
         self._last_tick_ns = stamp_ns
         self.facts.last_tick = now
+        self.facts.untick_since = None
         self.check(now)
         if not self.active:
             return None
@@ -363,8 +367,10 @@ class ControllerRuntime:
         """
         Engage (lifecycle activate).
 
-        The reference restarts at the current depth; the law per ``estimates_on_activate``
-        (reset, or keep: its filters tracked the state while inactive).
+        Topic mode: the reference restarts at the current depth (bumpless); sinusoid
+        mode follows the paper's fixed ``z_d(t)`` (no restart: the trajectory is a
+        function of time). The law per ``estimates_on_activate`` (reset, or keep: its
+        filters tracked the state while inactive).
         """
         if self.active:
             return
@@ -373,8 +379,10 @@ class ControllerRuntime:
         self._pending = None
         if self.config.estimates_on_activate == 'reset':
             self._restart_law('reset')
-        self._log('info', 'activated: control engaged (reference from the current depth, '
-                  f'estimates {self.config.estimates_on_activate})')
+        ref = ('set-points from the current depth' if self.reference.mode == 'topic'
+               else 'the sinusoid z_d(t)')
+        self._log('info', f'activated: control engaged (reference: {ref}, estimates '
+                  f'{self.config.estimates_on_activate})')
 
     def deactivate(self, stamp_ns: int) -> Command:
         """Disengage; return the neutral command (zero torque) to publish once."""
@@ -502,6 +510,8 @@ class ControllerRuntime:
             return self._reject(v, stamp_ns, receive_time, lockstep)
         assert state is not None
         f.last_accept = receive_time
+        if f.untick_since is None:
+            f.untick_since = receive_time
         if kind != 'accepted':
             if kind in NEW_EPISODE_KINDS:
                 self._begin_episode(v, receive_time)
