@@ -407,8 +407,19 @@ class ArrayBackend:
 
     @staticmethod
     def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Per-vehicle ``m v``: (k, m, n), (m, n) -> (k, n)."""
-        out: np.ndarray = np.einsum('ijn,jn->in', m, v)
+        """Per-vehicle ``m v``: (k, m, n), (m, n) -> (k, n), in a fixed pairwise order.
+
+        ``einsum`` picks its summation order from the shape, so a vehicle's result would
+        depend on the size of its batch; this tree of element-wise adds does not.
+        """
+        a = m * v[None, :, :]
+        while a.shape[1] > 1:
+            h = a.shape[1] // 2
+            s = a[:, :h] + a[:, h:2 * h]
+            if a.shape[1] % 2:
+                s[:, 0] += a[:, 2 * h]
+            a = s
+        out: np.ndarray = a[:, 0]
         return out
 
     @staticmethod

@@ -12,6 +12,7 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.health import ERROR, OK, WARN
 from auv_dive_control.laws import make_controller
 from auv_dive_control.reference import Reference, SinusoidReference
+from auv_dive_control.reference import StageConfig
 from auv_dive_control.runtime import RUNTIME_INTERNALS, ControllerRuntime, RuntimeConfig
 from auv_dive_control.state import VehicleState
 from auv_dive_control.supervisor import SupervisorConfig
@@ -83,10 +84,15 @@ def robust_law() -> Any:
     return make_controller(cparams.load_params_file(CONFIG / 'controller_robust.yaml'))
 
 
+# the reference stage (envelope, governor) off: the runtime then adds nothing between the
+# reference and the law (the stage has its own tests in test_reference.py)
+NO_STAGE = StageConfig(envelope=False, governor=False)
+
+
 # -- headless entry and the step schedule --------------------------------------------
 def test_control_equals_the_bare_law_bit_for_bit() -> None:
     law, ref = robust_law(), SinusoidReference()
-    rt = ControllerRuntime(robust_law(), RuntimeConfig(lockstep=True))
+    rt = ControllerRuntime(robust_law(), RuntimeConfig(lockstep=True, stage=NO_STAGE))
     assert rt.internal_names[:6] == RUNTIME_INTERNALS == (
         't', 'z_d', 'z_d_dot', 'z_d_ddot', 'tau_cmd', 'safe')
     assert rt.internal_names[6:] == tuple(law.internal_names)
@@ -106,7 +112,8 @@ def test_headless_closed_loop_equals_the_bare_law_loop() -> None:
     cfg = load_scenario(CONFIG / 'scenario_paper.yaml').replace(duration=20.0)
     raw = cparams.load_params_file(CONFIG / 'controller_robust.yaml')
     law, ref, tc = make_controller(raw), cfg.reference(), cfg.control_period
-    rt = ControllerRuntime.headless(raw, cfg.control_rate_hz, reference=cfg.reference())
+    rt = ControllerRuntime.headless(raw, cfg.control_rate_hz, reference=cfg.reference(),
+                                    config=RuntimeConfig(stage=NO_STAGE))
     plants = make_plant(cfg), make_plant(cfg)
     for _ in range(int(round(cfg.duration / tc))):
         s_bare = measurement_to_state(plants[0].measure())
@@ -369,7 +376,7 @@ def test_second_publisher_is_ignored_and_reported_then_takes_over_when_alone() -
 
 def test_restart_in_topic_mode_restarts_the_prefilter_at_the_current_depth() -> None:
     rt = ControllerRuntime(robust_law(), RuntimeConfig(lockstep=True, reference_mode='topic',
-                                                       prefilter_omega=0.5))
+                                                       prefilter_omega=0.5, stage=NO_STAGE))
     assert rt.on_reference(20.0, 0.0)
     for k in range(1, 200):
         rt.on_state(k * P, st(k * 0.02, z=10.0), k * 0.02)
@@ -436,7 +443,7 @@ def test_activate_with_reset_policy_resets_the_law() -> None:
 # -- live parameters ------------------------------------------------------------------
 def test_switch_back_to_topic_restarts_the_prefilter_not_the_previous_episode() -> None:
     rt = ControllerRuntime(robust_law(), RuntimeConfig(lockstep=True, reference_mode='topic',
-                                                       prefilter_omega=1.0))
+                                                       prefilter_omega=1.0, stage=NO_STAGE))
     rt.on_reference(20.0, 0.0)
     for k in range(1, 300):
         rt.control(st(k * 0.02, z=10.0))

@@ -10,8 +10,8 @@ import pytest
 from auv_dive_control.laws import make_batch_controller
 from auv_dive_control.laws import make_controller
 from auv_dive_control.params import load_params_file, validate
-from auv_dive_control.reference import Reference, SinusoidReference
-from auv_dive_control.runtime import ControllerRuntime
+from auv_dive_control.reference import Reference, SinusoidReference, StageConfig
+from auv_dive_control.runtime import ControllerRuntime, RuntimeConfig
 from auv_dive_sim.closed_loop import (RUNTIME_PREFIX, LawBatch, LawController, Period,
                                       measured_state, measurement_to_state, run_closed_loop,
                                       run_closed_loop_batch)
@@ -23,6 +23,7 @@ from .toy_models import TOY, ToyParams
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 TC = 0.02
+NO_STAGE = StageConfig(envelope=False, governor=False)
 
 
 def _params(law: str):
@@ -30,8 +31,10 @@ def _params(law: str):
 
 
 def _runtime(law: str = 'robust', ref=None) -> ControllerRuntime:
+    # reference stage (envelope, governor) off: the runtime equals the bare law here
     return ControllerRuntime.headless(make_controller(_params(law)), 1.0 / TC,
-                                      reference=ref or SinusoidReference())
+                                      reference=ref or SinusoidReference(),
+                                      config=RuntimeConfig(stage=NO_STAGE))
 
 
 def test_the_runtime_is_the_one_vehicle_controller() -> None:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from auv_dive_control.errors import ParameterError
+from auv_dive_control.reference import ReferenceStage, StageConfig
 from auv_dive_control.laws import make_controller
 from auv_dive_control.metrics import compute_metrics
 from auv_dive_control.params import load_params_file, validate
@@ -81,11 +82,14 @@ def test_runner_is_the_lockstep_loop() -> None:
     plant = make_plant(cfg)
     ctrl = make_controller(_params('robust'))
     ref = cfg.reference()
+    stage = ReferenceStage(StageConfig())        # the runtime's reference stage (defaults)
     taus, zs = [], []
     for _ in range(300):
         meas = plant.measure()
         state = measurement_to_state(meas)
-        tau = ctrl.step(state, ref(state.t), 0.02)
+        shaped = stage.step(ref(state.t), float(state.eta[2]), float(state.z_dot),
+                            float(state.nu[0]), 0.02)
+        tau = ctrl.step(state, shaped, 0.02)
         taus.append(tau)
         zs.append(meas.eta[2])
         plant.step(0.02, ActuatorCommand(pitch_torque=tau, speed=1.54))

@@ -153,13 +153,23 @@ def test_envelope_barrier_bounds_the_pitch_command() -> None:
     assert theta_d0 > up and v['theta_clipped'] == 1.0
     assert v['theta_d'] == pytest.approx(up, rel=1e-14)
     assert v['theta_d_dot'] == pytest.approx(0.3 * -0.3 / 1.5, rel=1e-13)
-    # above z_min the bound asks for a dive; near z_max the lower bound binds
+    # above z_min the bound asks for a dive (theta_up < 0); the bound is an upper one, so a
+    # command that already dives harder (theta_d0 = k1 (0.3 - 0.75)/u0 < theta_up) passes
     c = make_controller({'law': 'robust', 'z_filter.enabled': False})
     c.step(_vs(0.3, 0.0, 0.0, u=1.5), ShapedReference(0.75, 0.0, 0.0, 0.5, 100.0, 0.0), DT)
-    assert _ints(c)['theta_d'] == pytest.approx(0.3 * (0.3 - 0.5) / 1.5, rel=1e-12)
+    v = _ints(c)
+    assert v['theta_up'] == pytest.approx(0.3 * (0.3 - 0.5) / 1.5, rel=1e-12)
+    assert K1 * (0.3 - 0.75) / 1.5 < v['theta_up']
+    assert v['theta_d'] == pytest.approx(K1 * (0.3 - 0.75) / 1.5, rel=1e-12)
+    assert v['theta_clipped'] == 0.0
+    # near z_max the lower bound binds: theta_d0 = k1 (99 - 99.75)/u0 = -0.225 is below
+    # theta_lo = -k_env (100 - 99)/u0 = -0.2
     c = make_controller({'law': 'robust', 'z_filter.enabled': False})
-    c.step(_vs(99.8, 0.0, 0.0, u=1.5), ShapedReference(99.0, 0.0, 0.0, 0.5, 100.0, 0.0), DT)
-    assert _ints(c)['theta_d'] == pytest.approx(-0.3 * 0.2 / 1.5, rel=1e-12)
+    c.step(_vs(99.0, 0.0, 0.0, u=1.5), ShapedReference(99.75, 0.0, 0.0, 0.5, 100.0, 0.0), DT)
+    v = _ints(c)
+    assert K1 * (99.0 - 99.75) / 1.5 < -0.3 * 1.0 / 1.5
+    assert v['theta_d'] == pytest.approx(-0.3 * 1.0 / 1.5, rel=1e-12)
+    assert v['theta_clipped'] == 1.0
     # no envelope: the plain pitch limit
     c = make_controller({'law': 'robust', 'z_filter.enabled': False})
     c.step(_vs(1.5, 0.0, 0.0, u=1.5), Reference(0.75, 0.0, 0.0), DT)
