@@ -262,7 +262,7 @@ class BatchController(_Facade):
 
 
 def _bound(xp: ArrayNamespace[Any], value: Any) -> float | np.ndarray:
-    """An envelope bound: a float shared by the batch, or one per vehicle ((n,) array)."""
+    """Return an envelope bound: a float shared by the batch, or one per vehicle ((n,))."""
     return float(value) if np.ndim(value) == 0 else xp.scalar(value)
 
 

@@ -157,7 +157,7 @@ def kin_check(v: Mapping[str, Any]) -> None:
 
 
 def period_error(law: str, dt: float, max_period: float, why: str) -> ValueError:
-    """The one-line error for a control period beyond what a law supports."""
+    """Return the one-line error for a control period beyond what a law supports."""
     return ValueError(f'control period {dt:g} s is too long for law {law!r}: it needs '
                       f'dt <= {why} = {max_period:.3g} s (control rate >= '
                       f'{1.0 / max_period:.3g} Hz)')

@@ -1,6 +1,7 @@
 """Complementary depth filter shared by the robust and pid laws."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -84,11 +85,13 @@ def test_first_step_disabled_and_state_round_trip() -> None:
 def test_the_laws_filter_their_depth_by_hand() -> None:
     """robust ('e_z_f') and pid ('e_z') use z_f: z_f0 = z0, then the trapezoidal
     prediction zp = z_f + dt (zdot_prev + zdot) / 2 and z_f = zp + a (z - zp),
-    a = omega dt / (1 + omega dt), at the configured crossover."""
+    a = 1 - exp(-omega dt) for robust (discretisation exact: the exact gain of the
+    first-order correction), a = omega dt / (1 + omega dt) for pid, at the configured
+    crossover."""
     omega = 0.8
-    a = omega * DT / (1.0 + omega * DT)
     rng = np.random.default_rng(4)
-    for law, name in (('robust', 'e_z_f'), ('pid', 'e_z')):
+    for law, name, a in (('robust', 'e_z_f', 1.0 - math.exp(-omega * DT)),
+                         ('pid', 'e_z', omega * DT / (1.0 + omega * DT))):
         c = make_controller({'law': law, 'z_filter.enabled': True, 'z_filter.omega': omega})
         z_f = zdot_prev = 0.0
         for k in range(50):

@@ -16,7 +16,7 @@ from auv_dive_sim.remus100 import load_params
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 # The robust law as shipped before the bias estimate and the depth filter.
-OLD = {'k1': 0.6, 'z_filter.enabled': False, 'bias.gamma': 0.0}
+OLD = {'k1': 0.6, 'z_filter.enabled': False, 'bias.gamma': 0.0, 'bias.depth_gamma': 0.0}
 
 
 def _robust(**over):

@@ -130,8 +130,8 @@ def test_bumpless_start_clips_the_depth_rate() -> None:
 def test_envelope_clips_the_reference_and_zeroes_its_rates() -> None:
     st = _stage(governor=False, z_min=0.5, z_max=30.0, margin=0.25)
     out = st.step(Reference(0.0, -0.5, 0.1), 1.0, 0.0, 1.5, 0.02)
-    assert (out.z_d, out.z_d_dot, out.z_d_ddot, out.z_min, out.z_max) == (0.75, 0.0, 0.0,
-                                                                            0.5, 30.0)
+    got = (out.z_d, out.z_d_dot, out.z_d_ddot, out.z_min, out.z_max)
+    assert got == (0.75, 0.0, 0.0, 0.5, 30.0)
     out = st.step(Reference(40.0, 0.5, 0.1), 1.0, 0.0, 1.5, 0.02)
     assert (out.z_d, out.z_d_dot, out.z_d_ddot) == (29.75, 0.0, 0.0)
     out = st.step(Reference(10.0, 0.5, 0.1), 1.0, 0.0, 1.5, 0.02)

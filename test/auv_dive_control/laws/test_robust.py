@@ -312,11 +312,14 @@ def test_tracking_terms_only_leak_while_the_fins_are_limited() -> None:
         [dec[0] * 0.1 + DT * GAMMA[0] * e_z * e_z, dec[1] * 0.2 + DT * GAMMA[1] * e_z * s1,
          1.0 + dec[2] * 0.5, 1.0 + dec[4] * (0.7 - 1.0),
          RHO0 + math.exp(-0.5 * 0.05 * DT) * (9.0 - RHO0)], rtol=1e-13)
-    # not limited: the tracking terms adapt on v_q (exact leakage plus T gamma regressor)
+    # not limited: the tracking terms adapt on v_q (exact leakage plus T gamma regressor);
+    # 5 mm deep asks for about 0.3 N m, a fin step (0.02 rad) below the rate knee
+    # fin.rate_limit * fin.time_constant = 0.052 rad
     c = make_controller({'law': 'robust', 'adapt.L0': l0, 'z_filter.enabled': False,
                          'learning.enabled': False})
     _set(c, L_hat=(0.1, 0.2, 1.5, 0.0, 0.7), rho_hat=9.0)
-    c.step(_vs(10.02, 0.0, 0.0, tau_ach=0.0), Reference(10.0, 0.0, 0.0), DT)
+    c.step(_vs(10.005, 0.0, 0.0, tau_ach=0.0), Reference(10.0, 0.0, 0.0), DT)
+    assert abs(_ints(c)['tau_cmd']) / (FIN_C * 1.54 ** 2) < FIN_RATE * FIN_TC
     v = _ints(c)
     assert v['saturated'] == 0.0 and v['adapting'] == 1.0
     e_q, qcd = v['e_q'], v['q_d_dot']
@@ -352,8 +355,8 @@ def test_heave_bias_affine_in_depth_and_its_anti_windup_when_compensated(case: s
     d0, d1, e_z = 0.05, 0.02, 0.2
     if case == 'held':
         e_z = 3.0
-    elif case == 'inward':
-        d0, d1, e_z = 0.45, 0.4, -1.3
+    elif case == 'inward':        # clipped high (0.604 > 0.6) while e_z < 0 pulls d inward
+        d0, d1, e_z = 0.49, 0.49, -0.1
     z = 10.0 + e_z
     c = make_controller({'law': 'robust', 'z_filter.enabled': False,
                          'saturation_adaptation': 'none'})
@@ -388,8 +391,10 @@ B = _vs(10.1, 0.06, 0.05, z_dot=0.0, u=1.52, w=0.05, tau_ach=0.9, roll=0.01)
 C = _vs(10.1, 0.07, 0.06, z_dot=0.0, u=1.51, w=0.04, tau_ach=0.7, roll=0.0)
 
 
-def _sample(prev: VehicleState, now: VehicleState, tl: float) -> tuple[float, float, np.ndarray,
-                                                                        np.ndarray]:
+Sample = tuple[float, float, np.ndarray, np.ndarray]
+
+
+def _sample(prev: VehicleState, now: VehicleState, tl: float) -> Sample:
     """(dq, tau_bar, phi_bar scaled, phi_s now) over (t_prev, t_now]."""
     ps = [regressor(s.eta[3], s.eta[4], s.nu[0], s.nu[2], s.nu[4]) / SC for s in (prev, now)]
     return ((now.nu[4] - prev.nu[4]) / tl, 0.5 * (now.tau_achieved + prev.tau_achieved),
@@ -440,8 +445,9 @@ def test_composite_learning_update_by_hand(ridge: float) -> None:
 
 def test_composite_learning_converges_to_a_known_regression() -> None:
     """A synthetic pitch dynamics rho q' = W^T phi + tau with known rho and W: repeated
-    instants drive the estimates to them (no ridge; the update sign and gain are right)."""
-    rng = np.random.default_rng(3)
+    instants drive the estimates to them (no ridge; the update sign and gain are right).
+    The torque is a smooth signal and the state carries its value at the sample instant (as
+    the simulator's achieved moment), so the law's trapezoidal period mean is consistent."""
     rho_true = 9.5
     w_true = np.zeros(20)
     w_true[list(SCALES).index('q')] = -0.6
@@ -451,27 +457,33 @@ def test_composite_learning_converges_to_a_known_regression() -> None:
                          'z_filter.enabled': False, 'learning.ridge': 0.0,
                          'learning.memory': 30.0, 'actuator_model': 'ideal',
                          'basis.extra': True})
-    dt = 0.1
+    dt, sub = 0.1, 20
+
+    def torque(t: float) -> float:
+        return 2.0 * math.sin(0.7 * t) + 1.0 * math.sin(2.3 * t) + 0.5 * math.sin(4.1 * t)
+
     q, th = 0.0, 0.0
     for k in range(3000):
         t = k * dt
-        tau = 2.0 * math.sin(0.7 * t) + 1.0 * math.sin(2.3 * t) + 0.3 * rng.standard_normal()
-        phi = regressor(0.0, th, 1.54, 0.0, q)
-        q_dot = (w_true @ phi + tau) / rho_true
         state = VehicleState(t, np.array([0.0, 0.0, 10.0, 0.0, th, 0.0]),
-                             np.array([1.54, 0.0, 0.0, 0.0, q, 0.0]), 0.0, tau)
+                             np.array([1.54, 0.0, 0.0, 0.0, q, 0.0]), 0.0, torque(t))
         c.step(state, Reference(10.0, 0.0, 0.0), dt)
-        # the measured achieved torque is the torque applied over the last period: integrate
-        # the synthetic plant exactly enough with it held (small steps)
-        for _ in range(20):
-            phi = regressor(0.0, th, 1.54, 0.0, q)
-            q += dt / 20 * (w_true @ phi + tau) / rho_true
-            th += dt / 20 * q
+        for i in range(sub):             # midpoint steps of the synthetic plant
+            tm = t + (i + 0.5) * dt / sub
+            qm = q + 0.5 * dt / sub * (w_true @ regressor(0.0, th, 1.54, 0.0, q)
+                                       + torque(t + i * dt / sub)) / rho_true
+            thm = th + 0.5 * dt / sub * q
+            q += dt / sub * (w_true @ regressor(0.0, thm, 1.54, 0.0, qm) + torque(tm)) / rho_true
+            th += dt / sub * qm
     assert abs(c.state.rho_hat - rho_true) < 0.3, c.state.rho_hat
+    # at constant u and zero roll, entries are collinear (q and u q, stheta and stheta cphi,
+    # the constants), so single weights are not identifiable: the function W^T phi is,
+    # over the (theta, q) range the run excited
     w_phys = c.state.W_hat
-    for name in ('q', 'stheta', 'q|q|'):
-        i = list(SCALES).index(name)
-        assert abs(w_phys[i] - w_true[i]) < 0.1 * abs(w_true[i]) + 0.05, (name, w_phys[i])
+    grid = [regressor(0.0, a, 1.54, 0.0, b) for a in np.linspace(-0.3, 0.3, 7)
+            for b in np.linspace(-0.3, 0.3, 7)]
+    f_true, f_hat = np.array([w_true @ g for g in grid]), np.array([w_phys @ g for g in grid])
+    assert np.sqrt(np.mean((f_hat - f_true) ** 2) / np.mean(f_true ** 2)) < 0.1
 
 
 def test_frozen_learning_holds_the_weights_the_memory_runs() -> None:
