@@ -1,13 +1,14 @@
 # Two entry points for a fresh machine (see README.md):
 #   make dive   set up a venv, run the paper's dive scenario closed loop over DDS,
 #               record it to an MCAP bag, print the summary and write plots (out/)
+#   make suite  run every config/scenarios case for every law: table + figures (out/suite)
 #   make test   set up the venv and run every test
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 OUT ?= out
 
-.PHONY: setup dive headless test typecheck bench clean
+.PHONY: setup dive headless suite test typecheck bench clean
 
 $(VENV)/.stamp: requirements.txt requirements-core.txt requirements-test.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +28,9 @@ dive: setup
 
 headless: setup
 	$(PY) -m auv_dive_sim.scenario_cli --out $(OUT)/headless
+
+suite: setup
+	$(PY) -m auv_dive_sim.suite --out $(OUT)/suite
 
 test: setup
 	$(PY) -m pytest -q

@@ -13,6 +13,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{PACKAGE}/config/scenarios', sorted(glob('config/scenarios/*.yaml'))),
         (f'share/{PACKAGE}/launch', sorted(glob('launch/*.py'))),
     ],
     # numpy/scipy/... come from apt (package.xml) on a ROS install and from
@@ -38,6 +39,7 @@ setup(
             'player = auv_dive_bringup.entry_points:player',
             'bag = auv_dive_bag.cli:main',
             'campaign = auv_dive_campaign.cli:main',
+            'auv-dive-suite = auv_dive_sim.suite:main',
         ],
     },
 )

@@ -36,10 +36,12 @@ def test_robust_tracks_the_paper_trajectory_with_stern_planes() -> None:
     log = run_scenario(make_controller(_params('robust')), cfg)
     m = compute_metrics(log)
     assert log.meta['stopped_at'] is None and m['diverged'] == 0.0
-    assert m['rms_e_z'] < 0.10, m['rms_e_z']                 # measured 0.068 m
+    assert m['rms_e_z'] < 0.07, m['rms_e_z']                 # measured 0.024 m
     # the fins really are the actuator: achieved torque = Muu_ds u^2 ds, within +-15 deg
     assert np.abs(log['stern_plane']).max() <= np.radians(15.0) + 1e-12
-    assert np.abs(log['tau_cmd']).max() <= 3.5
+    # the speed-scheduled authority 0.92 |M_delta| u^2 15 deg (3.51 N m at 1.54 m/s)
+    assert np.all(np.abs(log['tau_cmd']) <= log.internal('tau_limit') + 1e-12)
+    assert 3.3 < float(np.median(log.internal('tau_limit'))) < 3.7
     np.testing.assert_allclose(log['tau_achieved'][1:], -6.15 * log['stern_plane'][1:]
                                * (1.54 * np.ones(len(log) - 1)) ** 2, rtol=0.05, atol=0.02)
 

@@ -88,8 +88,10 @@ def test_depth_filter_rejects_twice_the_default_sensor_noise() -> None:
         p = load_params_file(config / 'controller_pid.yaml')
         p['z_filter.enabled'] = on
         rms[on] = compute_metrics(run_scenario(make_controller(validate(p)), cfg))['rms_e_z']
-    assert rms[True] < 0.12, rms             # measured about 0.08 m (600 s: 0.076 m)
-    assert rms[False] > 0.3, rms             # measured about 0.4 m (600 s: 0.47 m)
+    assert rms[True] < 0.12, rms             # measured 0.090 m
+    # with kd_theta 25 the unfiltered PID chattered into a limit cycle here (0.4 m); the
+    # retuned pid (kd_theta 40, issue 11) no longer does (0.088 m): the filter costs ~2 mm
+    assert rms[False] < 0.12, rms
 
 
 def _ints(c) -> dict[str, float]:
