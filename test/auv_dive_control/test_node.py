@@ -29,6 +29,9 @@ pytestmark = pytest.mark.ros
 NODE = 'auv_dive_controller'
 HERE = Path(__file__).resolve().parent
 OK, WARN, ERROR = b'\x00', b'\x01', b'\x02'
+# The mechanics tests feed fixed fake states: the reference stage (governor, envelope) and
+# the law's infeasible-reference report (a WARN) are not what they check, so they are off.
+NO_STAGE = '    governor.enabled: false\n    envelope.enabled: false\n    infeasible.e_z: 1000.0\n'
 
 
 def _params_file(tmp_path: Path, body: str, name: str = 'ctl.yaml') -> Path:
@@ -317,7 +320,7 @@ def test_lockstep_second_publisher_ignored_and_reported(config_dir: Path, tmp_pa
 
 def test_free_running_steps_once_per_state_holds_between_and_goes_safe(
         config_dir: Path, tmp_path: Path, ros_env: dict) -> None:
-    extra = _params_file(tmp_path, '    state_timeout: 0.5\n    rate_hz: 50.0\n')
+    extra = _params_file(tmp_path, '    state_timeout: 0.5\n    rate_hz: 50.0\n' + NO_STAGE)
     with Probe() as probe:
         cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
         ints = probe.record(contract.CONTROLLER_INTERNALS, Float64MultiArray,
@@ -451,7 +454,7 @@ def test_free_running_timer_starvation_reaches_diagnostics(config_dir: Path, tmp
     # while states keep coming: its commands stop, and /diagnostics says why.
     import os
     import signal
-    extra = _params_file(tmp_path, '    state_timeout: 2.0\n    rate_hz: 50.0\n')
+    extra = _params_file(tmp_path, '    state_timeout: 2.0\n    rate_hz: 50.0\n' + NO_STAGE)
     with Probe() as probe:
         cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
         probe.record(contract.DIAGNOSTICS, DiagnosticArray, contract.QOS_DIAGNOSTICS)
@@ -580,7 +583,8 @@ def test_lifecycle_engage_disengage(config_dir: Path, tmp_path: Path, ros_env: d
 
 def test_health_no_clock_then_not_stepping_then_ok(config_dir: Path, tmp_path: Path,
                                                    ros_env: dict) -> None:
-    extra = _params_file(tmp_path, '    use_sim_time: true\n    state_timeout: 2.0\n')
+    extra = _params_file(tmp_path, '    use_sim_time: true\n    state_timeout: 2.0\n'
+                                   + NO_STAGE)
     with Probe() as probe:
         probe.record(contract.DIAGNOSTICS, DiagnosticArray, contract.QOS_DIAGNOSTICS)
         cmds = probe.record(contract.CMD_PITCH_TORQUE, WrenchStamped, contract.QOS_COMMAND)
@@ -617,7 +621,7 @@ def test_reference_mode_switch_back_to_topic_is_bumpless(config_dir: Path, tmp_p
                                                          ros_env: dict) -> None:
     extra = _params_file(tmp_path, '    lockstep: true\n    state_timeout: 30.0\n'
                                    '    reference.mode: topic\n'
-                                   '    reference.prefilter_omega: 1.0\n')
+                                   '    reference.prefilter_omega: 1.0\n' + NO_STAGE)
     with Probe() as probe:
         ref = probe.publisher(contract.REFERENCE_DEPTH, Float64, contract.QOS_REFERENCE)
         proc = _start(config_dir, tmp_path, ros_env, extra)
@@ -658,7 +662,7 @@ def test_depth_reference_from_topic_through_prefilter(config_dir: Path, tmp_path
     w = 0.5
     extra = _params_file(tmp_path, '    lockstep: true\n    state_timeout: 5.0\n'
                                    '    reference.mode: topic\n'
-                                   f'    reference.prefilter_omega: {w}\n')
+                                   f'    reference.prefilter_omega: {w}\n' + NO_STAGE)
     with Probe() as probe:
         ref_pub = probe.publisher(contract.REFERENCE_DEPTH, Float64, contract.QOS_REFERENCE)
         proc = _start(config_dir, tmp_path, ros_env, extra)
