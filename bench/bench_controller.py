@@ -1,9 +1,12 @@
 """Benchmark: microseconds per controller step, and closed-loop simulated s per wall s.
 
-Prints figures (no assertions); target: <= 20 us per ``robust`` step with the full
-68-entry basis (issue 9). Step times are the best of a few repeats, in wall and in CPU time
-of this process (the CPU figure is less disturbed by other jobs on a shared machine); the
-batch figure is one ``make_batch_controller`` step of n vehicles (the campaign path).
+Prints figures (no assertions); targets: <= 25 us per ``robust`` step with the learning
+extension (issue 11: planar regressor, composite learning every 0.1 s, fin model; the
+issue-9 target was <= 20 us with the 68-entry basis), and >= 150 simulated s per wall s for
+the closed loop (REMUS 100, fins, 50 Hz, through the controller runtime). Step times are
+the best of a few repeats, in wall and in CPU time of this process (the CPU figure is less
+disturbed by other jobs on a shared machine); the batch figure is one
+``make_batch_controller`` step of n vehicles (the campaign path).
 Run: ``python bench/bench_controller.py``.
 """
 from __future__ import annotations
@@ -92,11 +95,12 @@ def bench_basis(n: int = 20000) -> None:
 def bench_closed_loop(duration: float = 60.0) -> None:
     for model, mode in (('remus100', 'fins'), ('remus100', 'ideal'), ('diving3', 'ideal')):
         cfg = ScenarioConfig(model=model, duration=duration, actuator_mode=mode)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run_scenario(make_controller({'law': 'robust'}), cfg)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         print(f'loop  {model:<9} {mode:<6} robust, physics {cfg.physics_dt} s, control '
-              f'{cfg.control_rate_hz:g} Hz: {duration / wall:6.1f} simulated s per wall s')
+              f'{cfg.control_rate_hz:g} Hz: {duration / wall:6.1f} simulated s per wall s, '
+              f'{duration / cpu:6.1f} per CPU s')
 
 
 def main() -> None:
