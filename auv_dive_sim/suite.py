@@ -385,7 +385,7 @@ def plot_case(logs: Mapping[str, Trace], case: Case, out: Path) -> Path:
     # matplotlib is an optional heavy dependency: imported only when plotting
     import matplotlib
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # optional heavy dependency (plots only)
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     first = next(iter(logs.values()))
     ref = case.setpoint(first['t'])
@@ -413,7 +413,7 @@ def plot_learning(log: Trace, out: Path, title: str = 'robust, paper scenario') 
     # matplotlib is an optional heavy dependency: imported only when plotting
     import matplotlib
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # optional heavy dependency (plots only)
     t, b, w = log['t'], log['b_inv_f_q'], log['W_phi']
     if w is None:
         msg = 'the log has no W_phi internal (a law without a network)'
