@@ -264,8 +264,8 @@ class _Then:
         return self.first(t) if t < self.t_switch else self.second(t)
 
 
-#: the sinusoid (4.2) is at its crest (z_d' = 0) at 0.2 t = pi/2 + 18 pi
-TRANSFER_SWITCH = (math.pi / 2.0 + 18.0 * math.pi) / 0.2
+#: the sinusoid (4.2) is at its crest (z_d' = 0) at 0.2 t = pi/2 + 36 pi (573.3 s)
+TRANSFER_SWITCH = (math.pi / 2.0 + 36.0 * math.pi) / 0.2
 #: prefiltered depth steps after the switch (s after the switch, m)
 TRANSFER_STEPS = ((0.0, 13.0), (10.0, 16.0), (110.0, 6.0), (210.0, 12.0), (310.0, 8.0))
 
@@ -277,7 +277,7 @@ def learning_transfer(law: str = 'robust', train: float = TRANSFER_SWITCH,
     """
     Learn on the paper scenario, freeze the weights, then fly prefiltered depth steps.
 
-    The law runs the sinusoid (4.2) for ``train`` s (default: at a crest, 290.6 s); there
+    The law runs the sinusoid (4.2) for ``train`` s (default: at a crest, 573.3 s); there
     ``learning.frozen`` is set (W_hat and rho_hat held) and the reference becomes the
     :data:`TRANSFER_STEPS` schedule through the prefilter (``omega`` rad/s) for ``after``
     s. Returns the log, the approximation ratio of the last 100 s of training and the

@@ -117,7 +117,7 @@ def test_frozen_weights_still_predict_on_depth_steps() -> None:
     rho = log.internal('rho_hat')
     k = int(np.searchsorted(log['t'], TRANSFER_SWITCH + 1.0))
     assert np.all(rho[k:] == rho[k])                                 # frozen
-    assert trained <= 0.3 and frozen <= 0.5, (trained, frozen)
+    assert trained <= 0.3 and frozen <= 0.5, (trained, frozen)   # measured 0.130, 0.359
     assert approximation_ratio(log, TRANSFER_SWITCH + 20.0) == frozen
 
 

@@ -486,6 +486,26 @@ def test_composite_learning_converges_to_a_known_regression() -> None:
     assert np.sqrt(np.mean((f_hat - f_true) ** 2) / np.mean(f_true ** 2)) < 0.1
 
 
+def test_w_tracking_term_uses_the_compensated_error_by_hand() -> None:
+    """Planar basis, learning off: W_s <- W0 + exp(-G1 G2 T_l)(W_s - W0) + T_l G1 v_q phi_s
+    with v_q = e_q - xi_q (compensated), at a 10 Hz learning instant."""
+    c = make_controller({'law': 'robust', 'learning.enabled': False, 'z_filter.enabled': False,
+                         'actuator_model': 'ideal', 'authority': 'fixed', 'tau_max': 1000.0})
+    c.step(A, Reference(10.0, 0.0, 0.0), 0.1)             # the first sample: no update
+    snap = c.get_state()
+    c.set_state(snap._replace(state=snap.state._replace(
+        kin=snap.state.kin._replace(xi_q=0.05))))
+    w_before = c.state.W_hat * SC
+    c.step(B, Reference(10.0, 0.0, 0.0), 0.1)
+    v = _ints(c)
+    assert (v['saturated'], v['adapting'], v['xi_q']) == (0.0, 1.0, 0.05)
+    phi_s = regressor(B.eta[3], B.eta[4], B.nu[0], B.nu[2], B.nu[4]) / SC
+    expected = (math.exp(-0.02 * 0.05 * 0.1) * w_before
+                + 0.1 * 0.02 * (v['e_q'] - 0.05) * phi_s)
+    np.testing.assert_allclose(c.state.W_hat * SC, expected, rtol=1e-12, atol=1e-18)
+    assert np.max(np.abs(expected - w_before)) > 1e-5
+
+
 def test_frozen_learning_holds_the_weights_the_memory_runs() -> None:
     c = _at_learning_instant(**{'learning.frozen': True})
     c.step(A, Reference(10.0, 0.0, 0.0), 0.1)
