@@ -202,7 +202,9 @@ class ControllerRuntime:
         ``law`` is a built law or its parameters; ``reference`` a ``t -> Reference``
         (default the configured sinusoid); the measured ``tau_achieved`` of each state
         reaches the law (as the old scenario runner passed it). The result of
-        ``control`` equals stepping the bare law with ``dt = 1/rate_hz`` on a clean stream.
+        ``control`` equals stepping the bare law with ``dt = 1/rate_hz`` on a clean stream
+        on the reference shaped by the reference stage (``config.stage``: envelope and
+        governor, on by default; with both off, on the reference itself).
         """
         built = make_controller(law) if isinstance(law, (ControllerParams, Mapping)) else law
         base = config or RuntimeConfig()
