@@ -36,6 +36,20 @@ def test_first_step_by_hand_and_feedforward_switch() -> None:
     assert c2.internals()[c2.internal_names.index('theta_d')] == 0.0
 
 
+def test_speed_schedule_and_authority_at_2_m_s_by_hand() -> None:
+    """u = 2 m/s (measured; the speed filter starts on it): theta_d = -z_d'/u +
+    (u_nominal/u)(kp e_z + kd e_z'), torque limit 0.92 |M_delta| u^2 delta_max."""
+    c = make_controller({'law': 'pid'})
+    s = VehicleState(0.0, np.array([0.0, 0.0, 10.2, 0.0, 0.05, 0.0]),
+                     np.array([2.0, 0.0, 0.0, 0.0, 0.01, 0.0]), 0.1)
+    c.step(s, Reference(10.0, 0.3, 0.0), 0.02)
+    v = dict(zip(c.internal_names, c.internals().tolist()))
+    theta_d = -0.3 / 2.0 + (1.54 / 2.0) * (1.0 * 0.2 + 1.0 * (0.1 - 0.3))
+    assert v['theta_d'] == pytest.approx(theta_d, rel=1e-14)
+    assert v['u0'] == 2.0
+    assert v['tau_limit'] == pytest.approx(0.92 * 6.15 * 4.0 * math.radians(15.0), rel=1e-14)
+
+
 def test_anti_windup_holds_integrators_under_saturation() -> None:
     c = make_controller({'law': 'pid'})
     ref = Reference(10.0, 0.0, 0.0)

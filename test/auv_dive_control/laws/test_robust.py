@@ -331,6 +331,24 @@ def test_tracking_terms_only_leak_while_the_fins_are_limited() -> None:
         rtol=1e-12)
 
 
+def test_tracking_terms_hold_on_the_fin_rate_limit_alone() -> None:
+    """The fin (measured at -2 N m, i.e. -0.137 rad) must slew 0.16 rad > the knee
+    fin.rate_limit * fin.time_constant = 0.052 rad to a small command: rate-limited, no torque
+    clip, and the tracking terms (L3, L5, rho_hat) only leak ('both')."""
+    l0 = [0.0, 0.0, 1.0, 0.0, 1.0]
+    c = make_controller({'law': 'robust', 'adapt.L0': l0, 'z_filter.enabled': False,
+                         'learning.enabled': False})
+    _set(c, L_hat=(0.1, 0.2, 1.5, 0.0, 0.7), rho_hat=9.0)
+    c.step(_vs(10.005, 0.0, 0.0, tau_ach=-2.0), Reference(10.0, 0.0, 0.0), DT)
+    v = _ints(c)
+    assert v['tau_cmd'] == v['tau_raw'] and abs(v['tau_cmd']) < v['tau_limit']
+    assert (v['fin_rate_limited'], v['saturated'], v['adapting']) == (1.0, 1.0, 0.0)
+    dec = [math.exp(-GAMMA[i] * ALPHA * DT) for i in range(5)]
+    np.testing.assert_allclose([v['L3'], v['L5'], v['rho_hat']],
+                               [1.0 + dec[2] * 0.5, 1.0 + dec[4] * (0.7 - 1.0),
+                                RHO0 + math.exp(-0.5 * 0.05 * DT) * (9.0 - RHO0)], rtol=1e-13)
+
+
 def test_l1_l2_hold_while_theta_d_is_clipped() -> None:
     """adapt.hold_on_clip: L1_hat, L2_hat do not move while theta_d is clipped."""
     c = make_controller({'law': 'robust', 'z_filter.enabled': False})
@@ -409,7 +427,9 @@ def test_composite_learning_update_by_hand(ridge: float) -> None:
     tl = 0.1
     c = _at_learning_instant(**{'learning.ridge': ridge, 'w.init': 0.01})
     c.step(A, Reference(10.0, 0.0, 0.0), tl)         # the first sample
-    theta = np.concatenate([[0.05 * RHO0], np.full(20, 0.01)])
+    snap = c.get_state()                             # rho_hat off its prior: the ridge acts
+    c.set_state(snap._replace(state=snap.state._replace(rho_hat=9.0)))
+    theta = np.concatenate([[0.05 * 9.0], np.full(20, 0.01)])
     c.step(B, Reference(10.0, 0.0, 0.0), tl)         # a learning instant
     a = 1.0 - math.exp(-tl / 0.5)
     beta = math.exp(-tl / 120.0)
