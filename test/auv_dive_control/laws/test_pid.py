@@ -41,10 +41,11 @@ def test_speed_schedule_and_authority_at_2_m_s_by_hand() -> None:
     (u_nominal/u)(kp e_z + kd e_z'), torque limit 0.92 |M_delta| u^2 delta_max."""
     c = make_controller({'law': 'pid'})
     s = VehicleState(0.0, np.array([0.0, 0.0, 10.2, 0.0, 0.05, 0.0]),
-                     np.array([2.0, 0.0, 0.0, 0.0, 0.01, 0.0]), 0.1)
+                     np.array([2.0, 0.0, 0.0, 0.0, 0.01, 0.0]), 0.2)
     c.step(s, Reference(10.0, 0.3, 0.0), 0.02)
     v = dict(zip(c.internal_names, c.internals().tolist()))
-    theta_d = -0.3 / 2.0 + (1.54 / 2.0) * (1.0 * 0.2 + 1.0 * (0.1 - 0.3))
+    theta_d = -0.3 / 2.0 + (1.54 / 2.0) * (1.0 * 0.2 + 1.0 * (0.2 - 0.3))
+    assert abs(theta_d + 0.15) > 0.05                 # the scheduled term matters
     assert v['theta_d'] == pytest.approx(theta_d, rel=1e-14)
     assert v['u0'] == 2.0
     assert v['tau_limit'] == pytest.approx(0.92 * 6.15 * 4.0 * math.radians(15.0), rel=1e-14)
