@@ -9,8 +9,8 @@ prints it::
 
 The test runs the command again and compares the README's table cell by cell: text cells
 (names, 'inf', '-') equal, numbers within 5 % (a figure printed as 0 stands for anything
-below 5e-3 in size). The benchmark table is not pinned (machine-dependent timings; it says so and where it
-comes from).
+below 5e-3 in size). The benchmark table is not pinned (machine-dependent timings; it says
+so and where it comes from).
 """
 from __future__ import annotations
 
