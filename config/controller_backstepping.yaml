@@ -1,6 +1,6 @@
 # Controller 'backstepping': non-adaptive backstepping on the nominal
 # Prestero pitch model (model.*), same kinematic gains and filters as 'robust'.
-auv_dive_controller:
+/**:
   ros__parameters:
     law: backstepping
     u0: 1.54

@@ -2,7 +2,7 @@
 # paper's settings (4.3): k1 = 2, k2 = 3, k3 = 2, sigma = 1, alpha_i = 0.005, gamma_i = 0.02,
 # L_i0 = 0; Gamma1 = 0.02 I, Gamma2 = 0.005 I, W0 = 0 (unstated in the paper; our choice).
 # tau_max = 1000 N m means no effective clip (the paper's ideal torque actuator).
-auv_dive_controller:
+/**:
   ros__parameters:
     law: paper
     u0: 1.54

@@ -2,7 +2,7 @@
 # -z_d'/u feed-forward, conditional-integration anti-windup, the depth gains scheduled by
 # u_nominal/u (measured surge speed), the speed-scheduled fin authority and the envelope's
 # pitch barrier; kd_theta 40, ki_z 0.1 (a fair baseline on raw steps, doc/controller.md).
-auv_dive_controller:
+/**:
   ros__parameters:
     law: pid
     u0: 1.54

@@ -7,7 +7,7 @@
 # planar regressor (prediction error of the pitch-rate dynamics, memory with forgetting,
 # ridge to the prior), used in the torque as desired compensation weighted by its
 # confidence. See doc/controller.md. tau_max is only a cap (authority: speed).
-auv_dive_controller:
+/**:
   ros__parameters:
     law: robust
     u0: 1.54

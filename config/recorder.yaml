@@ -1,6 +1,6 @@
 # auv_dive_recorder: record the run to a rosbag2 MCAP bag (python -m auv_dive_bag.recorder
 # --ros-args --params-file config/recorder.yaml -p auv_dive_recorder:output:=out/run1).
-auv_dive_recorder:
+/**:
   ros__parameters:
     output: ''                   # bag directory to create; '' = auv_dive_<date>_<time>
     topics:                      # the run's topics (relative names; 'name=pkg/msg/Type' ok)

@@ -150,6 +150,8 @@ def test_nodes_refuse_bad_params_files_with_one_line(tmp_path: Path, ros_env: di
     bad = _write(tmp_path, 'bad.yaml', 'auv_dive_controller:\n  ros__parameters:\n    k1: abc\n')
     ints = _write(tmp_path, 'ints.yaml', "'/**':\n  ros__parameters:\n    rate_hz: 50\n")
     broken = _write(tmp_path, 'broken.yaml', 'x:\n  ros__parameters:\n    k: [1\n')
+    plain = _write(tmp_path, 'plain.yaml', 'auv_dive_controller:\n  ros__parameters:\n'
+                                           '    k1: 0.5\n')
     cases = [
         ('auv_dive_control.node', ['--params-file', str(tmp_path / 'missing.yaml')],
          'cannot read it'),
@@ -159,7 +161,7 @@ def test_nodes_refuse_bad_params_files_with_one_line(tmp_path: Path, ros_env: di
         ('auv_dive_control.node', ['--params-file', str(ints)],
          'rate_hz is a double: write 50.0, not 50'),
         ('auv_dive_control.node', ['-p', 'rate_hz:=50'], 'write doubles with a decimal point'),
-        ('auv_dive_control.node', ['-r', '__ns:=/auv1', '--params-file', robust],
+        ('auv_dive_control.node', ['-r', '__ns:=/auv1', '--params-file', str(plain)],
          "does not apply to /auv1/auv_dive_controller"),
         ('auv_dive_sim.node', ['-p', 'wait_for_subscribers:=[]'], "write ['']"),
     ]
@@ -170,3 +172,19 @@ def test_nodes_refuse_bad_params_files_with_one_line(tmp_path: Path, ros_env: di
         errors = [line for line in out.splitlines() if line.startswith('error: ')]
         assert len(errors) == 1 and expected in errors[0], (args, out)
         assert 'Traceback' not in out, out
+
+
+@pytest.mark.parametrize('path', sorted((Path(__file__).resolve().parents[2] / 'config')
+                                        .glob('*.yaml')), ids=lambda p: p.name)
+def test_shipped_params_files_apply_under_any_namespace(path: Path) -> None:
+    """Each shipped ROS 2 params file reaches its node in the root and under /auv1."""
+    text = yaml.safe_load(path.read_text())
+    if not (isinstance(text, dict)
+            and all(isinstance(v, dict) and 'ros__parameters' in v for v in text.values())):
+        pytest.skip('not a ROS 2 params file (vehicle, scenario or campaign file)')
+    node = {'simulator.yaml': 'auv_dive_simulator',
+            'recorder.yaml': 'auv_dive_recorder'}.get(path.name, 'auv_dive_controller')
+    sections = rp.read_params_file(path)
+    for fqn in (f'/{node}', f'/auv1/{node}', f'/fleet/auv2/{node}'):
+        applied = [s for s in sections if rp.key_matches(s.key, fqn)]
+        assert applied and all(s.values for s in applied), (path.name, fqn)
