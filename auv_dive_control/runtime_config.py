@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 from auv_dive_control.errors import ParameterError
+from auv_dive_control.laws.spec import ParamSpec
 from auv_dive_control.reference import REFERENCE_MODES, StageConfig
 from auv_dive_control.supervisor import SupervisorConfig
 
@@ -24,21 +25,8 @@ ESTIMATE_POLICIES = ('reset', 'keep')
 GOVERNOR_LIMITS = ('law', 'param')
 
 
-@dataclass(frozen=True)
-class RuntimeParam:
-    """One runtime parameter (the attributes of ``auv_dive_control.params.ParamSpec``)."""
-
-    name: str
-    default: Any
-    type: type
-    description: str
-    min: float = -_INF
-    max: float = _INF
-    unit: str = ''
-    min_exclusive: bool = False
-    choices: tuple[Any, ...] | None = None
-    length: int | None = None
-    read_only: bool = False
+# a runtime parameter is described exactly like a law parameter (one definition)
+RuntimeParam = ParamSpec
 
 
 def _sup(name: str, desc: str, lo: float, hi: float, unit: str, excl: bool = False,
