@@ -311,7 +311,7 @@ def _fmt(v: float, nd: int = 3) -> str:
 
 def format_table(results: Mapping[tuple[str, str], Mapping[str, float]],
                  cases: Sequence[str], laws: Sequence[str]) -> str:
-    """Return the Markdown table: one row per (case, law)."""
+    """Return the Markdown table: one row per (case, law); a diverged run shows only that."""
     lines = ['| case | law | ' + ' | '.join(_COLUMNS) + ' |',
              '|' + '---|' * (len(_COLUMNS) + 2)]
     for c in cases:
@@ -319,12 +319,33 @@ def format_table(results: Mapping[tuple[str, str], Mapping[str, float]],
             m = results.get((c, law))
             if m is None:
                 continue
-            div = bool(m['diverged'])
+            if m['diverged']:
+                dashes = ' | '.join(['-'] * (len(_COLUMNS) - 1))
+                lines.append(f'| {c} | {law} | {dashes} | yes |')
+                continue
             lines.append(
-                f"| {c} | {law} | {_fmt(m['rms'], 4) if not div else '-'} | "
-                f"{_fmt(m['max']) if not div else '-'} | {_fmt(m['overshoot'], 2)} | "
-                f"{_fmt(m['z_min'], 2)} | {_fmt(m['clip'], 1)} | {_fmt(m['ratio'])} | "
-                f"{_fmt(m['infeasible'], 0)} | {'yes' if div else 'no'} |")
+                f"| {c} | {law} | {_fmt(m['rms'], 4)} | {_fmt(m['max'])} | "
+                f"{_fmt(m['overshoot'], 2)} | {_fmt(m['z_min'], 2)} | {_fmt(m['clip'], 1)} | "
+                f"{_fmt(m['ratio'])} | {_fmt(m['infeasible'], 0)} | no |")
+    return '\n'.join(lines)
+
+
+def format_summary(results: Mapping[tuple[str, str], Mapping[str, float]],
+                   cases: Sequence[str], laws: Sequence[str]) -> str:
+    """Return the short Markdown table: per case, each law's RMS / max depth error (m)."""
+    lines = ['| case | ' + ' | '.join(f'{law} RMS / max (m)' for law in laws) + ' |',
+             '|' + '---|' * (len(laws) + 1)]
+    for c in cases:
+        cells = []
+        for law in laws:
+            m = results.get((c, law))
+            if m is None:
+                cells.append('')
+            elif m['diverged']:
+                cells.append('diverged')
+            else:
+                cells.append(f"{_fmt(m['rms'], 4)} / {_fmt(m['max'])}")
+        lines.append(f'| {c} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
@@ -463,9 +484,13 @@ def main(argv: list[str] | None = None) -> int:
                 plot_case(mine, case, args.out)
         if ('paper', 'robust') in logs:
             plot_learning(logs[('paper', 'robust')], args.out)
-    table = format_table(results, [c.name for c in cases], args.laws)
+    names = [c.name for c in cases]
+    table = format_table(results, names, args.laws)
+    summary = format_summary(results, names, args.laws)
     print(table)
-    (args.out / 'suite.md').write_text(table + '\n')
+    print()
+    print(summary)
+    (args.out / 'suite.md').write_text(table + '\n\n' + summary + '\n')
     return 0
 
 

@@ -14,71 +14,14 @@ so and where it comes from).
 """
 from __future__ import annotations
 
-import math
-import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from auv_dive_campaign import report as campaign_report
 from auv_dive_campaign import storage
-
-REPO = Path(__file__).resolve().parents[1]
-README = REPO / 'README.md'
-REL = 0.05
-ABS = 5e-3
-_BLOCK = re.compile(r'<!-- figures: (?P<name>[\w-]+) -->\n(?P<body>.*?)<!-- end figures -->',
-                    re.S)
-_NUMBER = re.compile(r'^[-+]?\d[\d,]*(\.\d+)?(e[-+]?\d+)?( ?%)?$')
-
-
-def readme_blocks(text: str | None = None) -> dict[str, str]:
-    """Figure blocks of the README by name."""
-    text = README.read_text() if text is None else text
-    return {m['name']: m['body'] for m in _BLOCK.finditer(text)}
-
-
-def table_rows(markdown: str) -> list[list[str]]:
-    """Cells of the Markdown table rows in ``markdown`` (the separator row left out)."""
-    rows = []
-    for line in markdown.splitlines():
-        line = line.strip()
-        if not line.startswith('|') or set(line) <= set('|-: '):
-            continue
-        rows.append([c.strip().strip('*') for c in line.strip('|').split('|')])
-    return rows
-
-
-def _value(cell: str) -> float | None:
-    c = cell.replace(',', '').replace('%', '').strip()
-    if _NUMBER.match(cell.replace(' ', '')) or _NUMBER.match(c):
-        try:
-            return float(c)
-        except ValueError:
-            return None
-    return None
-
-
-def mismatches(readme: str, produced: str, rel: float = REL, abs_: float = ABS) -> list[str]:
-    """Cells where the README's table differs from the produced one (empty: they agree)."""
-    a, b = table_rows(readme), table_rows(produced)
-    if len(a) != len(b):
-        return [f'{len(a)} rows in the README, {len(b)} produced']
-    out = []
-    for i, (ra, rb) in enumerate(zip(a, b)):
-        if len(ra) != len(rb):
-            out.append(f'row {i}: {len(ra)} cells in the README, {len(rb)} produced')
-            continue
-        for j, (ca, cb) in enumerate(zip(ra, rb)):
-            va, vb = _value(ca), _value(cb)
-            if va is None or vb is None:
-                if ca != cb:
-                    out.append(f'row {i} ({ra[0]}), cell {j}: README {ca!r}, produced {cb!r}')
-            elif not (abs(vb) <= abs_ if va == 0.0 else math.isclose(va, vb, rel_tol=rel)):
-                out.append(f'row {i} ({ra[0]}), cell {j}: README {ca}, produced {cb}')
-    return out
+from figures import README, REPO, mismatches, readme_blocks
 
 
 def test_table_comparison_can_fail() -> None:
@@ -89,6 +32,10 @@ def test_table_comparison_can_fail() -> None:
     assert mismatches(readme, readme.replace('inf', '1.2')) != []
     assert mismatches(readme, readme.replace('pid', 'PID')) != []
     assert mismatches(readme, readme + '| paper | 1 |\n') != []
+    pair = '| case | robust |\n|---|---|\n| paper | 0.0240 / 0.043 |\n'
+    assert mismatches(pair, pair.replace('0.043', '0.044')) == []
+    assert mismatches(pair, pair.replace('0.043', '0.046')) != []
+    assert mismatches(pair, pair.replace('0.0240 / 0.043', 'diverged')) != []
 
 
 def test_readme_starts_with_the_two_fresh_machine_commands() -> None:

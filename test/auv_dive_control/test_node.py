@@ -596,14 +596,24 @@ def test_health_no_clock_then_not_stepping_then_ok(config_dir: Path, tmp_path: P
             lv, text, _ = _wait_diag(probe, lambda lv, m, v: m.startswith('no clock'))
             assert lv == ERROR and len(cmds) == 0      # no time: no tick, no command
             clock.publish(Clock(clock=cv.seconds_to_stamp(1.0)))   # then the clock stops
-            for k in range(30):
-                pub.publish(_state(1.0 + 0.02 * k))
+            # fresh states keep arriving (50 Hz) while the clock stands still: reported as
+            # 'not stepping' (states are kept up until the report, however slow the machine;
+            # their stamps stay within 0.3 s of the stopped clock, far from future_tolerance)
+
+            def not_stepping() -> bool:
+                return any(m.startswith('not stepping') for _, m, _ in _diags(probe))
+            k = 0
+            while not not_stepping() and k < 3000:
+                pub.publish(_state(1.0 + 1e-4 * k))
+                k += 1
                 t_next = time.monotonic() + 0.02
                 probe.wait_for(lambda: time.monotonic() > t_next, 0.1, poll=0.002)
-            lv, text, _ = _wait_diag(probe, lambda lv, m, v: m.startswith('not stepping'))
+            assert not_stepping(), _diags(probe)[-5:]
+            assert k >= 25                          # not before max(5 periods, 0.5 s)
+            lv = next(lv for lv, m, _ in _diags(probe) if m.startswith('not stepping'))
             assert lv == ERROR
-            t = 1.0
-            for k in range(100):                  # clock and states at 50 Hz: controlling
+            t = 1.0 + 1e-4 * k
+            for _ in range(100):                  # clock and states at 50 Hz: controlling
                 t += 0.02
                 clock.publish(Clock(clock=cv.seconds_to_stamp(t)))
                 pub.publish(_state(t))

@@ -1,10 +1,10 @@
 """
 The scenario suite and the headline figures of issue 11 (robust, stern planes).
 
-One module-scoped run of every ``config/scenarios`` case with ``robust`` (two worker
-processes) is shared by the tests. The RMS figures are pinned to ``doc/results.md`` (the
-table the suite command prints, pasted into the README); the approximation ratio comes from
-the simulator's truth log ``b_inv_f_q``, not from the law's own internals.
+One module-scoped run of every ``config/scenarios`` case with every law (two worker
+processes) is shared by the tests. Every figure of ``doc/results.md`` (the table the suite
+command prints) and of the README's summary block is pinned within 5 %; the approximation
+ratio comes from the simulator's truth log ``b_inv_f_q``, not from the law's own internals.
 """
 from __future__ import annotations
 
@@ -17,8 +17,10 @@ import numpy as np
 import pytest
 
 from auv_dive_control.errors import ParameterError
-from auv_dive_sim.suite import (TRANSFER_SWITCH, Case, approximation_ratio, format_table,
-                                learning_transfer, load_case, load_cases, run_suite)
+from auv_dive_sim.suite import (LAWS, TRANSFER_SWITCH, Case, approximation_ratio,
+                                format_summary, format_table, learning_transfer, load_case,
+                                load_cases, run_suite)
+from figures import mismatches, readme_blocks
 
 REPO = Path(__file__).resolve().parents[2]
 RESULTS = REPO / 'doc' / 'results.md'
@@ -44,7 +46,7 @@ def _documented() -> dict[tuple[str, str], dict[str, str]]:
 def robust_suite() -> tuple[dict[tuple[str, str], dict[str, float]], dict[str, Any],
                             list[Case]]:
     cases = load_cases()
-    results, traces = run_suite(cases, ['robust'], workers=2,
+    results, traces = run_suite(cases, list(LAWS), workers=2,
                                 keep=lambda c, law: c == 'paper')
     return results, traces, cases
 
@@ -69,6 +71,21 @@ def test_robust_rms_per_case_is_the_documented_one(robust_suite) -> None:
 
 
 @pytest.mark.slow
+def test_every_documented_figure_is_the_suite_s(robust_suite) -> None:
+    """doc/results.md's table and the README's summary are what the suite prints (5 %)."""
+    results, _, cases = robust_suite
+    names = [c.name for c in cases]
+    table = format_table(results, names, list(LAWS))
+    problems = mismatches(RESULTS.read_text(), table)
+    assert not problems, '\n'.join(problems) + '\nproduced:\n' + table
+    summary = format_summary(results, names, list(LAWS))
+    block = readme_blocks().get('suite')
+    assert block is not None, 'README has no <!-- figures: suite --> block'
+    problems = mismatches(block, summary)
+    assert not problems, '\n'.join(problems) + '\nproduced:\n' + summary
+
+
+@pytest.mark.slow
 def test_robust_meets_the_targets_in_every_feasible_case(robust_suite) -> None:
     results, _, cases = robust_suite
     for case in cases:
@@ -89,6 +106,7 @@ def test_network_learns_b_inv_f_q_from_the_truth_log(robust_suite) -> None:
     assert np.all(np.isfinite(truth[m])) and np.std(truth[m]) > 0.1   # the truth is logged
     ratio = math.sqrt(np.mean((w_phi[m] - truth[m]) ** 2) / np.mean(truth[m] ** 2))
     assert ratio <= 0.3, ratio                                         # measured 0.130
+    assert ratio == pytest.approx(0.130, rel=0.05)                     # the README's figure
 
 
 @pytest.mark.slow
@@ -118,6 +136,7 @@ def test_frozen_weights_still_predict_on_depth_steps() -> None:
     k = int(np.searchsorted(log['t'], TRANSFER_SWITCH + 1.0))
     assert np.all(rho[k:] == rho[k])                                 # frozen
     assert trained <= 0.3 and frozen <= 0.5, (trained, frozen)   # measured 0.130, 0.359
+    assert frozen == pytest.approx(0.359, rel=0.05)              # the README's figure
     assert approximation_ratio(log, TRANSFER_SWITCH + 20.0) == frozen
 
 
