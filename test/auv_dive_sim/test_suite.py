@@ -76,7 +76,7 @@ def test_every_documented_figure_is_the_suite_s(robust_suite) -> None:
     results, _, cases = robust_suite
     names = [c.name for c in cases]
     table = format_table(results, names, list(LAWS))
-    problems = mismatches(RESULTS.read_text(), table)
+    problems = mismatches(readme_blocks(RESULTS)['suite-table'], table)
     assert not problems, '\n'.join(problems) + '\nproduced:\n' + table
     summary = format_summary(results, names, list(LAWS))
     block = readme_blocks().get('suite')
