@@ -28,10 +28,15 @@ def _stamp(m) -> float:
 
 
 def _headless_log(bag: Path, duration: float):
-    """The headless runner on the bag's embedded controller file and scenario."""
+    """The headless runner on the bag's embedded controller file and scenario.
+
+    As the node does by default (``use_achieved_torque: false``), the law gets no measured
+    achieved torque (it uses its own fin model).
+    """
     from auv_dive_bag.reader import open_bag
     from auv_dive_control.laws import make_controller
     from auv_dive_control.params import load_params_file, validate
+    from auv_dive_control.runtime import ControllerRuntime
     from auv_dive_sim.scenario import load_scenario, run_scenario
     config = open_bag(bag).run_config
     with tempfile.TemporaryDirectory() as tmp:
@@ -39,7 +44,9 @@ def _headless_log(bag: Path, duration: float):
         (Path(tmp) / 's.yaml').write_text(config['scenario_file'])
         params = validate(load_params_file(Path(tmp) / 'c.yaml'), strict_types=True)
         cfg = load_scenario(Path(tmp) / 's.yaml').replace(duration=duration)
-    return run_scenario(make_controller(params), cfg)
+    return run_scenario(ControllerRuntime.headless(
+        make_controller(params), cfg.control_rate_hz, reference=cfg.reference(),
+        use_achieved_torque=False), cfg)
 
 
 def test_run_log_matches_raw_messages(lockstep_bag: Path) -> None:  # noqa: F811

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from sensor_msgs.msg import JointState
 
 from auv_dive_sim import scenario as headless
 from auv_dive_control.laws import make_controller
+from auv_dive_control.runtime import ControllerRuntime
 from auv_dive_control.params import load_params_file, validate
 from auv_dive_control.state import VehicleState
 from auv_dive_bringup import dive as bringup
@@ -52,6 +54,12 @@ def _start_loop(tmp_path: Path, ros_env: dict, config_dir: Path, cfg, sim_extra=
     return simulator, controller
 
 
+def _as_node(params: Any, cfg: Any) -> ControllerRuntime:
+    """The runtime as the controller node runs it by default (no achieved torque)."""
+    return ControllerRuntime.headless(make_controller(params), cfg.control_rate_hz,
+                                      reference=cfg.reference(), use_achieved_torque=False)
+
+
 def test_lockstep_dds_loop_reproduces_headless_runner(tmp_path: Path, ros_env: dict,
                                                       config_dir: Path,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
@@ -78,7 +86,8 @@ def test_lockstep_dds_loop_reproduces_headless_runner(tmp_path: Path, ros_env: d
     # ROS edge defines it (velocity over ground, which carries the exogenous dfz).
     params = validate(load_params_file(config_dir / 'controller_robust.yaml'),
                       strict_types=True)
-    log = headless.run_scenario(make_controller(params), cfg)
+    # the node by default (use_achieved_torque false) gives the law no achieved torque
+    log = headless.run_scenario(_as_node(params, cfg), cfg)
     assert len(log.columns['t']) == n
     # Floating-point noise only: the ENU round trip differs from the core by ~1e-16.
     np.testing.assert_allclose(z_dds, log.columns['z'], rtol=0, atol=1e-9)
@@ -86,7 +95,7 @@ def test_lockstep_dds_loop_reproduces_headless_runner(tmp_path: Path, ros_env: d
     assert np.max(np.abs(tau_dds)) > 0.5          # the loop did something
     # The comparison is sensitive: a runner fed nu without the dfz part differs.
     monkeypatch.setattr(headless, 'measurement_to_state', _raw_velocity_state)
-    raw = headless.run_scenario(make_controller(params), cfg)
+    raw = headless.run_scenario(_as_node(params, cfg), cfg)
     assert np.max(np.abs(raw.columns['tau_cmd'] - tau_dds)) > 1e-6
 
 
