@@ -202,7 +202,7 @@ class ScalarBackend:
     @staticmethod
     def dot(w: np.ndarray, v: np.ndarray) -> float:
         """``w^T v`` over the leading axis: (k,), (k,) -> float."""
-        return float(w @ v)
+        return float(np.dot(w, v))          # np.dot: the same BLAS sum as @, faster call
 
     @staticmethod
     def coeffs(w: np.ndarray) -> list[float]:
@@ -228,13 +228,13 @@ class ScalarBackend:
     @staticmethod
     def outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Return ``a b^T``: (k,), (m,) -> (k, m)."""
-        out: np.ndarray = np.multiply.outer(a, b)
+        out: np.ndarray = a[:, None] * b          # faster than np.multiply.outer, same values
         return out
 
     @staticmethod
     def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``m v``: (k, m), (m,) -> (k,)."""
-        out: np.ndarray = m @ v
+        out: np.ndarray = np.dot(m, v)
         return out
 
     @staticmethod

@@ -426,8 +426,9 @@ def _w_report(s: AdaptiveSettings, w: np.ndarray, xp: ArrayNamespace[V]
     if not s.planar:
         return ()
     ws = scaled_weights(s, w)
-    vals = xp.entries(w, s.tracked_in)
-    return (xp.sqrt(xp.dot(ws, ws)),) + tuple(vals[j] if j >= 0 else 0.0 for j in s.tracked)
+    vals: list[V | float] = list(xp.entries(w, s.tracked_in))
+    vals.append(0.0)                          # what s.tracked's -1 (not in the basis) picks
+    return (xp.sqrt(xp.dot(ws, ws)),) + tuple(map(vals.__getitem__, s.tracked))
 
 
 def retune(s: AdaptiveSettings, st: AdaptiveState[V], xp: ArrayNamespace[V]

@@ -136,12 +136,17 @@ def composite_step(cfg: LearnConfig, c: LearnConstants, ls: LearnState[V], q: V,
     a, tl = c.a, c.tl
     dq_f = ls.dq_f + a * ((q - ls.q_l) * (1.0 / tl) - ls.dq_f)
     tau_f = ls.tau_f + a * (0.5 * (tau_a + ls.tau_l) - ls.tau_f)
-    phi_f = ls.phi_f * (1.0 - a) + (phi_s + ls.phi_prev) * (0.5 * a)
+    # fresh arrays updated in place (the sums are the same, a + b = b + a exactly)
+    phi_f = phi_s + ls.phi_prev
+    phi_f *= 0.5 * a
+    phi_f += ls.phi_f * (1.0 - a)
     psi = xp.concat([xp.stack([dq_f * (1.0 / RHO_SCALE)]), -phi_f])
     beta = c.beta
     g = 1.0 - beta
-    q_mat = ls.Q * beta + xp.outer(psi, psi * g)
-    r = ls.r * beta + psi * (g * tau_f)
+    q_mat = xp.outer(psi, psi * g)
+    q_mat += ls.Q * beta
+    r = psi * (g * tau_f)
+    r += ls.r * beta
     tr_q = beta * ls.tr_q + g * xp.dot(psi, psi)
     e_pred = xp.dot(psi, theta) - tau_f
     bc = c.beta_c
@@ -155,9 +160,11 @@ def composite_step(cfg: LearnConfig, c: LearnConstants, ls: LearnState[V], q: V,
         if cfg.ridge > 0.0:
             prior = theta - cfg.w0
             prior[0] = theta[0] - RHO_SCALE * cfg.rho0
-            grad += prior * cfg.ridge
+            prior *= cfg.ridge
+            grad += prior
         if not cfg.learn_rho:
             grad[0] = 0.0
-        theta = theta - grad * kappa
+        grad *= kappa
+        theta = theta - grad
     new = LearnState(q, tau_a, dq_f, tau_f, phi_s, phi_f, q_mat, r, tr_q, ep2, tf2, e_pred)
     return new, theta
