@@ -122,7 +122,7 @@ def fin_predict(xp: ArrayNamespace[V], angle: V, command: V, dt: float, limit: f
     target = xp.clip(command, -limit, limit)
     d = target - angle
     dist = xp.abs(d)
-    sgn = xp.where(d >= 0.0, xp.full(1.0), xp.full(-1.0))
+    sgn = xp.where(d >= 0.0, 1.0, -1.0)
     knee = rate * tc
     t1 = xp.clip((dist - knee) * (1.0 / rate), 0.0, dt)
     t2 = dt - t1

@@ -74,8 +74,8 @@ class ArrayNamespace(Protocol[V]):
     def abs(self, x: V, /) -> V:
         """Element-wise absolute value."""
 
-    def where(self, cond: V | bool, a: V, b: V, /) -> V:
-        """Return ``a`` where ``cond`` else ``b``."""
+    def where(self, cond: V | bool, a: V | float, b: V | float, /) -> V:
+        """Return ``a`` where ``cond`` else ``b`` (a float is shared by every vehicle)."""
 
     def clip(self, x: V, lo: float, hi: float, /) -> V:
         """Clip to ``[lo, hi]``; NaN passes through."""

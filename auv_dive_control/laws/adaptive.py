@@ -341,6 +341,8 @@ class _Constants(NamedTuple):
     a_duty: float
     learn: LearnConstants
     dec_w: float                 # exp(sign Gamma1 Gamma2 T_l)
+    sin_th: float                # sin(theta_max)
+    inv_r: float                 # 1/(r_hi - r_lo) of the confidence
 
 
 def max_period(s: AdaptiveSettings) -> float:
@@ -372,7 +374,8 @@ def _constants(s: AdaptiveSettings, dt: float) -> _Constants:
                    tuple(e(sg * s.gamma[i] * s.alpha[i] * dt) for i in range(5)),
                    e(-s.rho_gamma * s.rho_alpha * dt), e(-s.d_gamma * s.d_alpha * dt),
                    e(-s.d1_gamma * s.d_alpha * dt), first_order_gain(dt, s.inf_window), lc,
-                   e(sg * s.w_gamma * s.w_leak * (tl if s.planar else dt)))
+                   e(sg * s.w_gamma * s.w_leak * (tl if s.planar else dt)),
+                   math.sin(s.kin.theta_max), 1.0 / (s.r_hi - s.r_lo))
     if len(s.cache) >= 16:               # a jittering period (free-running node)
         s.cache.clear()
     s.cache[dt] = c
@@ -529,7 +532,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
             if st.steps >= c.learn.every:         # a prediction error exists
                 ls = st.learn
                 ratio = xp.sqrt(ls.ep2 / xp.maximum(ls.tf2, 1e-300))
-                conf = xp.clip((s.r_hi - ratio) * (1.0 / (s.r_hi - s.r_lo)), 0.0, 1.0)
+                conf = xp.clip((s.r_hi - ratio) * c.inv_r, 0.0, 1.0)
             else:
                 conf = 0.0
         w_ff: V = (xp.lincomb(w_phys, regressor(xp, inp.roll, o.th_c, inp.u, inp.w, o.q_c,
@@ -691,7 +694,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
                     if s.w_init != 0.0:
                         w_s_new = w_s_new + s.w_init
                 if s.projection:      # ||W_s - W0|| <= w.max_norm
-                    dw = w_s_new - s.w_init
+                    dw = w_s_new - s.w_init if s.w_init != 0.0 else w_s_new   # x - 0 = x
                     norm = xp.sqrt(xp.dot(dw, dw))
                     over = norm > s.w_max
                     if xp.any(over):
@@ -718,7 +721,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
     shift = inp.z_d_shift
     infeasible = xp.logical_or(
         xp.logical_or(xp.logical_or(shift > s.inf_e_z, shift < -s.inf_e_z),
-                      xp.abs(inp.z_d_dot) > u0 * math.sin(ks.theta_max)),
+                      xp.abs(inp.z_d_dot) > u0 * c.sin_th),
         xp.logical_and(duty > s.inf_duty, xp.abs(e_z) > s.inf_e_z))
     new = AdaptiveState(
         KinState(True, o.th_c, o.th_c_dot, o.q_c, o.q_c_dot, xi_z, xi_th, xi_q,
