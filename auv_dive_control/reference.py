@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Callable, Generic, NamedTuple
 
 import numpy as np
@@ -24,6 +25,10 @@ from scipy.linalg import expm
 from auv_dive_control.discrete import first_order_gain, second_order
 from auv_dive_control.errors import ParameterError
 from auv_dive_core.backend import SCALAR, ArrayNamespace, V
+
+# per-period constants of the stage, once per (time constant or omega, dt): a step reuses them
+_gain = lru_cache(maxsize=32)(first_order_gain)
+_phi = lru_cache(maxsize=32)(second_order)
 
 __all__ = ['Reference', 'ShapedReference', 'SinusoidReference', 'ReferencePrefilter',
            'StepScheduleReference', 'StageConfig', 'StageState', 'stage_initial',
@@ -306,7 +311,7 @@ def stage_step(c: StageConfig, st: StageState[V], z_d: V, z_d_dot: V, z_d_ddot: 
     """
     init = st.init
     u_m = xp.maximum(u, c.u_min)
-    u_f: V = st.u_f + first_order_gain(dt, c.speed_tau) * (u_m - st.u_f) if init else u_m
+    u_f: V = st.u_f + _gain(dt, c.speed_tau) * (u_m - st.u_f) if init else u_m
     lo, hi = c.z_min + c.margin, c.z_max - c.margin
     if c.envelope:
         out = xp.logical_or(z_d <= lo, z_d >= hi)
@@ -330,7 +335,7 @@ def stage_step(c: StageConfig, st: StageState[V], z_d: V, z_d_dot: V, z_d_ddot: 
         e = st.x - st.u - jump
         ed = st.x_dot - st.u_dot - jump_d
         a0 = st.u_ddot - w * w * e - 2.0 * w * ed
-        p = second_order(w, 1.0, dt)
+        p = _phi(w, 1.0, dt)
         e1 = p.p00 * e + p.p01 * ed
         ed1 = p.p10 * e + p.p11 * ed
         a1 = z_d_ddot - w * w * e1 - 2.0 * w * ed1

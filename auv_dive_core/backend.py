@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import builtins
 import math
+import operator
 from operator import mul
 from typing import TYPE_CHECKING, Any, Protocol, Sequence, TypeVar, Union
 
@@ -184,20 +185,11 @@ class ScalarBackend:
         """Return ``a or b`` of two conditions."""
         return bool(a) or bool(b)
 
-    @staticmethod
-    def logical_not(a: Any) -> bool:
-        """``not a``."""
-        return not a
-
-    @staticmethod
-    def any(mask: Any) -> bool:
-        """Whether the (per-vehicle) condition holds for any vehicle."""
-        return bool(mask)
-
-    @staticmethod
-    def all(mask: Any) -> bool:
-        """Whether the (per-vehicle) condition holds for every vehicle."""
-        return bool(mask)
+    # ``not a`` and ``bool(mask)`` (one vehicle: any = all = the condition), as builtins:
+    # a C call costs about half of a Python one on the hot path
+    logical_not = staticmethod(operator.not_)
+    any = staticmethod(bool)
+    all = staticmethod(bool)
 
     @staticmethod
     def dot(w: np.ndarray, v: np.ndarray) -> float:

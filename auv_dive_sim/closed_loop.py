@@ -245,6 +245,7 @@ def _loop(plant: Plant, controller: Any, read: Callable[[Any, int], None],
     or (n,) arrays.
     """
     xp: Any = plant.xp          # floats or (n,) arrays: the backend's where/any/all
+    batched = plant.batched
     nan = math.nan
     c_t, c_zd, c_zdd = cols['t'], cols['z_d'], cols['z_d_dot']
     c_z, c_zdot, c_th, c_q = cols['z'], cols['z_dot'], cols['theta'], cols['q']
@@ -273,7 +274,8 @@ def _loop(plant: Plant, controller: Any, read: Callable[[Any, int], None],
         if observer is not None:
             observer(Period(k, meas, state, out, tr, plant))
         rows = xp.where(active, k + 1.0, rows)
-        ok = xp.isfinite(tau) & (abs(e_z) < stop_error) & np.isfinite(eta).all(axis=0)
+        ok = xp.isfinite(tau) & (abs(e_z) < stop_error) & (
+            np.isfinite(eta).all(axis=0) if batched else all(map(math.isfinite, eta.tolist())))
         stopped = xp.where(xp.where(ok, False, active), meas.t, stopped)
         active = xp.where(ok, active, False)
         if not xp.any(active):

@@ -63,8 +63,8 @@ from auv_dive_control.basis import BASIS_NAMES, BASIS_SIZE, Basis
 from auv_dive_control.depth_filter import DepthFilterState, depth_filter_step
 from auv_dive_control.discrete import first_order_gain, fin_predict
 from auv_dive_control.errors import ParameterError
-from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinSettings, KinState,
-                                              compensate, kin_check, kin_constants,
+from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinConstants, KinSettings,
+                                              KinState, compensate, kin_check, kin_constants,
                                               kin_initial, kin_settings, kinematics,
                                               period_error)
 from auv_dive_control.laws.learning import (EXTRA, PLANAR, RHO_SCALE, LearnConfig,
@@ -343,6 +343,7 @@ class _Constants(NamedTuple):
     dec_w: float                 # exp(sign Gamma1 Gamma2 T_l)
     sin_th: float                # sin(theta_max)
     inv_r: float                 # 1/(r_hi - r_lo) of the confidence
+    kin: KinConstants | None     # steps 1-2 (discretisation 'exact'; else None)
 
 
 def max_period(s: AdaptiveSettings) -> float:
@@ -375,7 +376,8 @@ def _constants(s: AdaptiveSettings, dt: float) -> _Constants:
                    e(-s.rho_gamma * s.rho_alpha * dt), e(-s.d_gamma * s.d_alpha * dt),
                    e(-s.d1_gamma * s.d_alpha * dt), first_order_gain(dt, s.inf_window), lc,
                    e(sg * s.w_gamma * s.w_leak * (tl if s.planar else dt)),
-                   math.sin(s.kin.theta_max), 1.0 / (s.r_hi - s.r_lo))
+                   math.sin(s.kin.theta_max), 1.0 / (s.r_hi - s.r_lo),
+                   kin_constants(s.kin, dt) if s.kin.exact else None)
     if len(s.cache) >= 16:               # a jittering period (free-running node)
         s.cache.clear()
     s.cache[dt] = c
@@ -512,7 +514,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
         d_tot = d_hat + d1 * zeta
         dd = dd + (s.d1_gamma * (v_z * zeta - s.d_alpha * d1) * zeta
                    + d1 * z_rate * (1.0 / s.d_scale))
-    kc = kin_constants(ks, dt) if exact else None
+    kc = c.kin
     if exact and inp.frozen:     # held estimates: only d1_hat z'/scale moves theta_d0
         o = kinematics(ks, k, inp, dt, xp, e_z, s1, sig1, l1, l2, 0.0, 0.0, d_tot,
                        d1 * z_rate * (1.0 / s.d_scale), s.d_gamma, u0, z, z_rate, kc)
