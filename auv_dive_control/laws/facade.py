@@ -183,7 +183,7 @@ class ScalarController(_Facade):
 
     def internals(self) -> np.ndarray:
         """Return the internals of the last step, ordered as ``internal_names``."""
-        return np.array(self._last, dtype=float)
+        return np.fromiter(self._last, float, len(self._last))   # floats and masks
 
 
 def _reject(state: VehicleState, ref: Reference | ShapedReference, dt: float) -> None:
