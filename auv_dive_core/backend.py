@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import builtins
 import math
+import operator
 from operator import mul
 from typing import TYPE_CHECKING, Any, Protocol, Sequence, TypeVar, Union
 
@@ -74,8 +75,8 @@ class ArrayNamespace(Protocol[V]):
     def abs(self, x: V, /) -> V:
         """Element-wise absolute value."""
 
-    def where(self, cond: V | bool, a: V, b: V, /) -> V:
-        """Return ``a`` where ``cond`` else ``b``."""
+    def where(self, cond: V | bool, a: V | float, b: V | float, /) -> V:
+        """Return ``a`` where ``cond`` else ``b`` (a float is shared by every vehicle)."""
 
     def clip(self, x: V, lo: float, hi: float, /) -> V:
         """Clip to ``[lo, hi]``; NaN passes through."""
@@ -184,25 +185,16 @@ class ScalarBackend:
         """Return ``a or b`` of two conditions."""
         return bool(a) or bool(b)
 
-    @staticmethod
-    def logical_not(a: Any) -> bool:
-        """``not a``."""
-        return not a
-
-    @staticmethod
-    def any(mask: Any) -> bool:
-        """Whether the (per-vehicle) condition holds for any vehicle."""
-        return bool(mask)
-
-    @staticmethod
-    def all(mask: Any) -> bool:
-        """Whether the (per-vehicle) condition holds for every vehicle."""
-        return bool(mask)
+    # ``not a`` and ``bool(mask)`` (one vehicle: any = all = the condition), as builtins:
+    # a C call costs about half of a Python one on the hot path
+    logical_not = staticmethod(operator.not_)
+    any = staticmethod(bool)
+    all = staticmethod(bool)
 
     @staticmethod
     def dot(w: np.ndarray, v: np.ndarray) -> float:
         """``w^T v`` over the leading axis: (k,), (k,) -> float."""
-        return float(w @ v)
+        return float(np.dot(w, v))          # np.dot: the same BLAS sum as @, faster call
 
     @staticmethod
     def coeffs(w: np.ndarray) -> list[float]:
@@ -228,13 +220,13 @@ class ScalarBackend:
     @staticmethod
     def outer(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Return ``a b^T``: (k,), (m,) -> (k, m)."""
-        out: np.ndarray = np.multiply.outer(a, b)
+        out: np.ndarray = a[:, None] * b          # faster than np.multiply.outer, same values
         return out
 
     @staticmethod
     def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``m v``: (k, m), (m,) -> (k,)."""
-        out: np.ndarray = m @ v
+        out: np.ndarray = np.dot(m, v)
         return out
 
     @staticmethod

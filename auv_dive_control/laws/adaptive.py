@@ -63,8 +63,8 @@ from auv_dive_control.basis import BASIS_NAMES, BASIS_SIZE, Basis
 from auv_dive_control.depth_filter import DepthFilterState, depth_filter_step
 from auv_dive_control.discrete import first_order_gain, fin_predict
 from auv_dive_control.errors import ParameterError
-from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinSettings, KinState,
-                                              compensate, kin_check, kin_constants,
+from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinConstants, KinSettings,
+                                              KinState, compensate, kin_check, kin_constants,
                                               kin_initial, kin_settings, kinematics,
                                               period_error)
 from auv_dive_control.laws.learning import (EXTRA, PLANAR, RHO_SCALE, LearnConfig,
@@ -341,6 +341,9 @@ class _Constants(NamedTuple):
     a_duty: float
     learn: LearnConstants
     dec_w: float                 # exp(sign Gamma1 Gamma2 T_l)
+    sin_th: float                # sin(theta_max)
+    inv_r: float                 # 1/(r_hi - r_lo) of the confidence
+    kin: KinConstants | None     # steps 1-2 (discretisation 'exact'; else None)
 
 
 def max_period(s: AdaptiveSettings) -> float:
@@ -372,7 +375,9 @@ def _constants(s: AdaptiveSettings, dt: float) -> _Constants:
                    tuple(e(sg * s.gamma[i] * s.alpha[i] * dt) for i in range(5)),
                    e(-s.rho_gamma * s.rho_alpha * dt), e(-s.d_gamma * s.d_alpha * dt),
                    e(-s.d1_gamma * s.d_alpha * dt), first_order_gain(dt, s.inf_window), lc,
-                   e(sg * s.w_gamma * s.w_leak * (tl if s.planar else dt)))
+                   e(sg * s.w_gamma * s.w_leak * (tl if s.planar else dt)),
+                   math.sin(s.kin.theta_max), 1.0 / (s.r_hi - s.r_lo),
+                   kin_constants(s.kin, dt) if s.kin.exact else None)
     if len(s.cache) >= 16:               # a jittering period (free-running node)
         s.cache.clear()
     s.cache[dt] = c
@@ -426,8 +431,9 @@ def _w_report(s: AdaptiveSettings, w: np.ndarray, xp: ArrayNamespace[V]
     if not s.planar:
         return ()
     ws = scaled_weights(s, w)
-    vals = xp.entries(w, s.tracked_in)
-    return (xp.sqrt(xp.dot(ws, ws)),) + tuple(vals[j] if j >= 0 else 0.0 for j in s.tracked)
+    vals: list[V | float] = list(xp.entries(w, s.tracked_in))
+    vals.append(0.0)                          # what s.tracked's -1 (not in the basis) picks
+    return (xp.sqrt(xp.dot(ws, ws)),) + tuple(map(vals.__getitem__, s.tracked))
 
 
 def retune(s: AdaptiveSettings, st: AdaptiveState[V], xp: ArrayNamespace[V]
@@ -508,7 +514,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
         d_tot = d_hat + d1 * zeta
         dd = dd + (s.d1_gamma * (v_z * zeta - s.d_alpha * d1) * zeta
                    + d1 * z_rate * (1.0 / s.d_scale))
-    kc = kin_constants(ks, dt) if exact else None
+    kc = c.kin
     if exact and inp.frozen:     # held estimates: only d1_hat z'/scale moves theta_d0
         o = kinematics(ks, k, inp, dt, xp, e_z, s1, sig1, l1, l2, 0.0, 0.0, d_tot,
                        d1 * z_rate * (1.0 / s.d_scale), s.d_gamma, u0, z, z_rate, kc)
@@ -528,7 +534,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
             if st.steps >= c.learn.every:         # a prediction error exists
                 ls = st.learn
                 ratio = xp.sqrt(ls.ep2 / xp.maximum(ls.tf2, 1e-300))
-                conf = xp.clip((s.r_hi - ratio) * (1.0 / (s.r_hi - s.r_lo)), 0.0, 1.0)
+                conf = xp.clip((s.r_hi - ratio) * c.inv_r, 0.0, 1.0)
             else:
                 conf = 0.0
         w_ff: V = (xp.lincomb(w_phys, regressor(xp, inp.roll, o.th_c, inp.u, inp.w, o.q_c,
@@ -690,7 +696,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
                     if s.w_init != 0.0:
                         w_s_new = w_s_new + s.w_init
                 if s.projection:      # ||W_s - W0|| <= w.max_norm
-                    dw = w_s_new - s.w_init
+                    dw = w_s_new - s.w_init if s.w_init != 0.0 else w_s_new   # x - 0 = x
                     norm = xp.sqrt(xp.dot(dw, dw))
                     over = norm > s.w_max
                     if xp.any(over):
@@ -717,7 +723,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
     shift = inp.z_d_shift
     infeasible = xp.logical_or(
         xp.logical_or(xp.logical_or(shift > s.inf_e_z, shift < -s.inf_e_z),
-                      xp.abs(inp.z_d_dot) > u0 * math.sin(ks.theta_max)),
+                      xp.abs(inp.z_d_dot) > u0 * c.sin_th),
         xp.logical_and(duty > s.inf_duty, xp.abs(e_z) > s.inf_e_z))
     new = AdaptiveState(
         KinState(True, o.th_c, o.th_c_dot, o.q_c, o.q_c_dot, xi_z, xi_th, xi_q,
