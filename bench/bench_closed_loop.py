@@ -34,6 +34,7 @@ from auv_dive_bringup import dive as bringup  # noqa: E402
 from auv_dive_bringup import plan as bringup_plan  # noqa: E402
 from auv_dive_bringup.processes import start_node  # noqa: E402
 from auv_dive_control.laws import make_controller  # noqa: E402
+from auv_dive_control.runtime import ControllerRuntime  # noqa: E402
 from auv_dive_control.params import load_params_file, validate  # noqa: E402
 from auv_dive_control.state import VehicleState  # noqa: E402
 from auv_dive_ros import contract  # noqa: E402
@@ -89,7 +90,10 @@ def bench_lockstep(duration: float, domain: int) -> None:
         headless.measurement_to_state = edge_state
         params = validate(load_params_file(CONFIG / 'controller_robust.yaml'),
                           strict_types=True)
-        ref = headless.run_scenario(make_controller(params), cfg)
+        # as the node runs it by default: no measured achieved torque reaches the law
+        ref = headless.run_scenario(ControllerRuntime.headless(
+            make_controller(params), cfg.control_rate_hz, reference=cfg.reference(),
+            use_achieved_torque=False), cfg)
         dz = np.max(np.abs(log.columns['z'][:n] - ref.columns['z']))
         dtau = np.max(np.abs(log.columns['tau_cmd'][:n] - ref.columns['tau_cmd']))
         print(f'  DDS vs headless runner: max |dz| {dz:.2e} m, max |dtau| {dtau:.2e} N m')
