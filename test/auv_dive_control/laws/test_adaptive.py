@@ -15,6 +15,10 @@ from auv_dive_control.laws import make_controller
 from auv_dive_control.reference import Reference, SinusoidReference
 from auv_dive_sim.scenario import ScenarioConfig, run_scenario
 from auv_dive_control.state import VehicleState
+from law_state import clip as _clip
+from law_state import ints as _ints
+from law_state import set_fields as _set
+from law_state import set_kin as _set_kin
 from auv_dive_sim.diving3 import Diving3Params, derivatives
 from auv_dive_sim.remus100 import load_params
 
@@ -150,24 +154,6 @@ def _vs(z: float, theta: float, q: float, z_dot: float = 0.0, *, nu: list[float]
     body[4] = q
     return VehicleState(0.0, np.array([0.0, 0.0, z, roll, theta, 0.0]), body, z_dot,
                         tau_achieved)
-
-
-def _ints(c) -> dict[str, float]:
-    return dict(zip(c.internal_names, c.internals().tolist()))
-
-
-def _set(c, **fields) -> None:
-    """Replace fields of the law's state (a value) through the public snapshot."""
-    snap = c.get_state()
-    c.set_state(snap._replace(state=snap.state._replace(**fields)))
-
-
-def _set_kin(c, **fields) -> None:
-    _set(c, kin=c.state.kin._replace(**fields))
-
-
-def _clip(x: float, lo: float, hi: float) -> float:
-    return max(lo, min(hi, x))
 
 
 @pytest.mark.parametrize('sign', [-1, 1])

@@ -21,6 +21,9 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws import make_controller, validate
 from auv_dive_control.reference import Reference, ShapedReference
 from auv_dive_control.state import VehicleState
+from law_state import clip as _clip
+from law_state import ints as _ints
+from law_state import set_fields as _set
 
 DT = 0.02
 K1, K2, K3 = 0.45, 1.5, 20.0
@@ -48,24 +51,6 @@ def _vs(z: float, theta: float, q: float, z_dot: float = 0.0, u: float = 1.54,
         w: float = 0.0, tau_ach: float | None = None, roll: float = 0.0) -> VehicleState:
     return VehicleState(0.0, np.array([0.0, 0.0, z, roll, theta, 0.0]),
                         np.array([u, 0.0, w, 0.0, q, 0.0]), z_dot, tau_ach)
-
-
-def _ints(c) -> dict[str, float]:
-    return dict(zip(c.internal_names, c.internals().tolist()))
-
-
-def _set(c, **fields) -> None:
-    """Replace fields of the law's state through the public snapshot."""
-    snap = c.get_state()
-    c.set_state(snap._replace(state=snap.state._replace(**fields)))
-
-
-def _set_kin(c, **fields) -> None:
-    _set(c, kin=c.state.kin._replace(**fields))
-
-
-def _clip(x: float, lo: float, hi: float) -> float:
-    return max(lo, min(hi, x))
 
 
 def _phi(w: float, zeta: float, dt: float) -> tuple[float, float, float, float]:
