@@ -174,14 +174,26 @@ def test_nodes_refuse_bad_params_files_with_one_line(tmp_path: Path, ros_env: di
         assert 'Traceback' not in out, out
 
 
-@pytest.mark.parametrize('path', sorted((Path(__file__).resolve().parents[2] / 'config')
-                                        .glob('*.yaml')), ids=lambda p: p.name)
+def _is_ros_params_file(path: Path) -> bool:
+    """A ROS 2 params file: node keys each holding ros__parameters (not vehicle/scenario)."""
+    tree = yaml.safe_load(path.read_text())
+    return isinstance(tree, dict) and bool(tree) and all(
+        isinstance(v, dict) and 'ros__parameters' in v for v in tree.values())
+
+
+SHIPPED_PARAMS = [p for p in sorted((Path(__file__).resolve().parents[2] / 'config')
+                                    .glob('*.yaml')) if _is_ros_params_file(p)]
+
+
+def test_the_shipped_params_files_are_found() -> None:
+    names = {p.name for p in SHIPPED_PARAMS}
+    assert {'simulator.yaml', 'recorder.yaml', 'controller_robust.yaml'} <= names
+    assert 'remus100.yaml' not in names
+
+
+@pytest.mark.parametrize('path', SHIPPED_PARAMS, ids=lambda p: p.name)
 def test_shipped_params_files_apply_under_any_namespace(path: Path) -> None:
     """Each shipped ROS 2 params file reaches its node in the root and under /auv1."""
-    text = yaml.safe_load(path.read_text())
-    if not (isinstance(text, dict)
-            and all(isinstance(v, dict) and 'ros__parameters' in v for v in text.values())):
-        pytest.skip('not a ROS 2 params file (vehicle, scenario or campaign file)')
     node = {'simulator.yaml': 'auv_dive_simulator',
             'recorder.yaml': 'auv_dive_recorder'}.get(path.name, 'auv_dive_controller')
     sections = rp.read_params_file(path)
