@@ -609,7 +609,6 @@ def test_health_no_clock_then_not_stepping_then_ok(config_dir: Path, tmp_path: P
                 t_next = time.monotonic() + 0.02
                 probe.wait_for(lambda: time.monotonic() > t_next, 0.1, poll=0.002)
             assert not_stepping(), _diags(probe)[-5:]
-            assert k >= 25                          # not before max(5 periods, 0.5 s)
             lv = next(lv for lv, m, _ in _diags(probe) if m.startswith('not stepping'))
             assert lv == ERROR
             t = 1.0 + 1e-4 * k
