@@ -18,12 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
-
 from auv_dive_control.errors import ParameterError
 from auv_dive_control.reference import Reference, SinusoidReference
 from auv_dive_control.runlog import RunLog
 from auv_dive_control.runtime import ControllerRuntime
+from auv_dive_core.yaml_file import read_yaml
 from auv_dive_sim.closed_loop import (Observer, measured_state, measurement_to_state,
                                       run_closed_loop)
 from auv_dive_sim.diving3 import Diving3Params
@@ -134,29 +133,34 @@ class ScenarioConfig:
         return dataclasses.replace(self, **changes)
 
 
-def load_scenario(path: str | Path) -> ScenarioConfig:
-    """Read a plain-YAML scenario file; unknown keys are errors naming the key."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        msg = f'cannot load scenario {path}: {exc}'
-        raise ParameterError(msg) from exc
-    if not isinstance(data, dict):
-        msg = f'scenario {path} must be a mapping'
-        raise ParameterError(msg)
+def scenario_from_mapping(data: Mapping[str, Any], where: str) -> ScenarioConfig:
+    """Build a scenario from its YAML mapping (``where`` names it in errors).
+
+    A ``reference`` mapping gives ``ref_mean``, ``ref_amplitude``, ``ref_omega``; any
+    other key must be a :class:`ScenarioConfig` field (else an error naming the key).
+    """
     names = {f.name for f in dataclasses.fields(ScenarioConfig)}
-    data = dict(data)
-    ref = data.pop('reference', None)
+    values = dict(data)
+    ref = values.pop('reference', None)
     if isinstance(ref, dict):
         for k in ('mean', 'amplitude', 'omega'):
             if k in ref:
-                data[f'ref_{k}'] = ref[k]
-    for key in data:
+                values[f'ref_{k}'] = ref[k]
+    for key in values:
         if key not in names:
-            msg = f'unknown key {key!r} in scenario {path} (known: {sorted(names)})'
+            msg = f'unknown key {key!r} in {where} (known: {sorted(names)})'
             raise ParameterError(msg)
-    return ScenarioConfig(**data)
+    return ScenarioConfig(**values)
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Read a plain-YAML scenario file; unknown keys are errors naming the key."""
+    path = Path(path)
+    data = read_yaml(path, 'scenario', ParameterError) or {}
+    if not isinstance(data, dict):
+        msg = f'scenario {path} must be a mapping'
+        raise ParameterError(msg)
+    return scenario_from_mapping(data, f'scenario {path}')
 
 
 # -- plants ---------------------------------------------------------------------------

@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
-import yaml
 
 from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws import make_controller, update_params
@@ -44,7 +43,8 @@ from auv_dive_control.reference import Reference, StageConfig, StepScheduleRefer
 from auv_dive_control.runlog import RunLog
 from auv_dive_control.runtime import ControllerRuntime, RuntimeConfig
 from auv_dive_core.paths import config_dirs, config_path
-from auv_dive_sim.scenario import ScenarioConfig, run_scenario
+from auv_dive_core.yaml_file import read_yaml
+from auv_dive_sim.scenario import ScenarioConfig, run_scenario, scenario_from_mapping
 
 __all__ = ['LAWS', 'Case', 'case_metrics', 'format_table', 'load_case', 'load_cases',
            'law_params', 'learning_transfer', 'main', 'approximation_ratio', 'run_case',
@@ -101,11 +101,7 @@ def _pairs(value: Any, key: str, path: Path) -> tuple[tuple[float, float], ...]:
 def load_case(path: str | Path) -> Case:
     """Read one case file; unknown keys are errors naming the key."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        msg = f'cannot load case {path}: {exc}'
-        raise ParameterError(msg) from exc
+    data = read_yaml(path, 'case', ParameterError) or {}
     known = {'name', 'description', 'scenario', 'reference', 'metric_windows', 'controller'}
     extra = sorted(set(data) - known) if isinstance(data, dict) else ['<not a mapping>']
     if extra:
@@ -117,9 +113,7 @@ def load_case(path: str | Path) -> Case:
     steps: tuple[tuple[float, float], ...] = ()
     omega = 0.0
     if kind == 'sinusoid':
-        for k in ('mean', 'amplitude', 'omega'):
-            if k in ref:
-                scen[f'ref_{k}'] = ref.pop(k)
+        scen['reference'] = {k: ref.pop(k) for k in ('mean', 'amplitude', 'omega') if k in ref}
     elif kind == 'steps':
         steps = _pairs(ref.pop('steps', None), 'reference.steps', path)
         omega = float(ref.pop('prefilter_omega', 0.0))
@@ -132,11 +126,7 @@ def load_case(path: str | Path) -> Case:
     if ref:
         msg = f'unknown reference key(s) {sorted(ref)} in case {path}'
         raise ParameterError(msg)
-    try:
-        scenario = ScenarioConfig(**scen)
-    except TypeError as exc:
-        msg = f'bad scenario keys in case {path}: {exc}'
-        raise ParameterError(msg) from exc
+    scenario = scenario_from_mapping(scen, f'the scenario of case {path}')
     return Case(str(data.get('name', path.stem)), str(data.get('description', '')),
                 scenario, steps, omega, _pairs(data.get('metric_windows'),
                                                'metric_windows', path),
