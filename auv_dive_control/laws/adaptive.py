@@ -66,7 +66,8 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinConstants, KinSettings,
                                               KinState, compensate, kin_check, kin_constants,
                                               kin_initial, kin_settings, kinematics,
-                                              period_error)
+                                              period_error,
+                                              speed_schedule_params)
 from auv_dive_control.laws.learning import (EXTRA, PLANAR, RHO_SCALE, LearnConfig,
                                             LearnConstants, LearnState, composite_step,
                                             learn_initial, regressor, regressor_names)
@@ -155,20 +156,7 @@ ADAPTIVE_PARAMS: tuple[ParamSpec, ...] = KINEMATICS_PARAMS + (
                 '1/s^2'),
     positive('bias.depth_scale', 10.0, 'depth scale of the depth-proportional heave bias',
              'm'),
-    ParamSpec('u0_source', 'param', str,
-              "'param' = u0 (the paper's constant speed); 'measured' = the low-passed "
-              "measured surge speed", choices=('param', 'measured')),
-    positive('u_min', 0.5, 'floor of the measured surge speed the law uses', 'm/s'),
-    nonnegative('u_filter_tau', 1.0, 'time constant of the surge-speed low-pass', 's'),
-    ParamSpec('authority', 'fixed', str,
-              "'fixed' = torque limit tau_max; 'speed' = authority_margin |M_delta| u^2 "
-              "fin.limit from the measured speed, capped at tau_max",
-              choices=('fixed', 'speed')),
-    positive('authority_margin', 0.92, 'fraction of the fin authority the law may command'),
-    positive('fin.moment_coeff', 6.15, 'abs(Muu_ds): fin moment per rad per (m/s)^2',
-             'N m/(rad (m/s)^2)'),
-    float_param('fin.limit', math.radians(15.0), 'stern-plane angle limit', 'rad', 0.0,
-                math.pi / 2, True),
+    *speed_schedule_params(u0_source='param', authority='fixed'),
     positive('fin.rate_limit', math.radians(30.0), 'stern-plane rate limit (fin model)',
              'rad/s'),
     nonnegative('fin.time_constant', 0.1, 'stern-plane first-order lag (fin model)', 's'),

@@ -124,6 +124,32 @@ class KinConstants(NamedTuple):
     xi_z: tuple[float, float]
 
 
+def speed_schedule_params(u0_source: str, authority: str) -> tuple[ParamSpec, ...]:
+    """Return the speed-schedule and fin-authority parameters of every scheduled law.
+
+    ``u0_source`` ('measured' | 'param') and ``authority`` ('speed' | 'fixed') are the
+    law's defaults (listed first among the choices).
+    """
+    u0_other = 'param' if u0_source == 'measured' else 'measured'
+    auth_other = 'fixed' if authority == 'speed' else 'speed'
+    return (
+        ParamSpec('u0_source', u0_source, str,
+                  "'measured' = the low-passed measured surge speed; 'param' = u0 (the "
+                  "paper's constant speed)", choices=(u0_source, u0_other)),
+        positive('u_min', 0.5, 'floor of the measured surge speed the law uses', 'm/s'),
+        nonnegative('u_filter_tau', 1.0, 'time constant of the surge-speed low-pass', 's'),
+        ParamSpec('authority', authority, str,
+                  "'speed' = torque limit authority_margin |M_delta| u^2 fin.limit from the "
+                  "measured speed, capped at tau_max; 'fixed' = tau_max",
+                  choices=(authority, auth_other)),
+        positive('authority_margin', 0.92, 'fraction of the fin authority the law may command'),
+        positive('fin.moment_coeff', 6.15, 'abs(Muu_ds): fin moment per rad per (m/s)^2',
+                 'N m/(rad (m/s)^2)'),
+        float_param('fin.limit', math.radians(15.0), 'stern-plane angle limit', 'rad', 0.0,
+                    math.pi / 2, True),
+    )
+
+
 def kin_settings(v: Mapping[str, Any], rho0: float) -> KinSettings:
     """Unpack the validated values of :data:`KINEMATICS_PARAMS` (``rho0``: xi_q's b^-1)."""
     filt = v['derivatives'] == 'filter'

@@ -26,7 +26,7 @@ from typing import Any, Generic, NamedTuple
 
 from auv_dive_control.depth_filter import DepthFilterState, depth_filter_step
 from auv_dive_control.discrete import first_order_gain
-from auv_dive_control.laws.kinematics import period_error
+from auv_dive_control.laws.kinematics import period_error, speed_schedule_params
 from auv_dive_control.laws.spec import (ControllerParams, LawInputs, LawSpec, ParamSpec,
                                         float_param, nonnegative, positive)
 from auv_dive_core.backend import ArrayNamespace, V
@@ -58,21 +58,10 @@ PID_PARAMS: tuple[ParamSpec, ...] = (
     positive('z_filter.omega', 0.5,
              'crossover of the complementary depth filter: depth-sensor noise above it is '
              "attenuated, the measured depth rate z' is trusted there", 'rad/s'),
-    ParamSpec('u0_source', 'measured', str, "'measured' = the low-passed measured surge "
-              "speed; 'param' = u0", choices=('measured', 'param')),
-    positive('u_min', 0.5, 'floor of the measured surge speed the law uses', 'm/s'),
-    nonnegative('u_filter_tau', 1.0, 'time constant of the surge-speed low-pass', 's'),
+    *speed_schedule_params(u0_source='measured', authority='speed'),
     positive('u_nominal', 1.54, 'speed the depth gains were tuned at', 'm/s'),
     ParamSpec('gain_schedule', True, bool, 'scale the depth-loop gains kp_z, ki_z, kd_z by '
               'u_nominal / u0 (the depth loop gain is proportional to u)'),
-    ParamSpec('authority', 'speed', str, "'speed' = torque limit authority_margin |M_delta| "
-              "u^2 fin.limit from the measured speed, capped at tau_max; 'fixed' = tau_max",
-              choices=('speed', 'fixed')),
-    positive('authority_margin', 0.92, 'fraction of the fin authority the law may command'),
-    positive('fin.moment_coeff', 6.15, 'abs(Muu_ds): fin moment per rad per (m/s)^2',
-             'N m/(rad (m/s)^2)'),
-    float_param('fin.limit', math.radians(15.0), 'stern-plane angle limit', 'rad', 0.0,
-                math.pi / 2, True),
     nonnegative('envelope.rate', 0.3, 'pitch barrier near the depth envelope: allowed '
                 'ascent (descent) rate = envelope.rate x distance to z_min (z_max); 0 = none',
                 '1/s'),
