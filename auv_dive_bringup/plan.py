@@ -54,6 +54,8 @@ __all__ = ['PlanError', 'Argument', 'ARGUMENTS', 'RunOptions', 'NodeRun', 'Plan'
 PARAMS_KEY = '/**'
 #: simulator parameter that turns its /clock off (simnode; only the first vehicle's is on)
 PUBLISH_CLOCK_PARAM = 'publish_clock'
+#: simulator parameter listing the lockstep vehicles the clock's owner waits for (simnode)
+LOCKSTEP_PEERS_PARAM = 'lockstep_peers'
 _NS_TOKEN = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 
 
@@ -319,20 +321,22 @@ def _publishes_clock(sim_index: int) -> bool:
     return sim_index == 0
 
 
-def _sim_waits(record: bool, clock: bool) -> list[str]:
+def _sim_waits(record: bool, clock: bool, lockstep_peer: bool = False) -> list[str]:
     """
     Return the simulator's wait_for_subscribers.
 
-    The recorder on each recorded topic it publishes, plus the controller on odom;
-    without the recorder only the controller.
+    The recorder on each recorded topic it publishes, plus the controller on odom (and
+    the clock's owner, which reads a lockstep peer's odom); without the recorder only
+    the controller (and the owner).
     """
+    extra = 1 if lockstep_peer else 0
     if not record:
-        return [contract.ODOM]
+        return [f'{contract.ODOM}:{1 + extra}' if extra else contract.ODOM]
     waits = []
     for t in contract.published_by(contract.SIMULATOR_NODE):
         if not t.recorded or (t.name == contract.CLOCK and not clock):
             continue
-        n = 1 + (1 if t.name == contract.ODOM else 0)
+        n = 1 + (1 + extra if t.name == contract.ODOM else 0)
         waits.append(f'{t.name}:{n}' if n > 1 else t.name)
     return waits
 
@@ -434,17 +438,21 @@ def make_plan(options: RunOptions, out: Path) -> Plan:
                         node_values, 'node parameters of the run')
         clock = _publishes_clock(i)
         sim_values = sim_parameters(cfg, options.lockstep, exit_at_end=duration > 0,
-                                    wait_for=_sim_waits(options.record, clock))
+                                    wait_for=_sim_waits(options.record, clock,
+                                                        multi and options.lockstep
+                                                        and not clock))
         sim_values['start_timeout'] = start_timeout
         if duration == 0:
             sim_values['duration'] = 0.0        # until stopped
         if not options.lockstep:
             sim_values['real_time_factor'] = float(options.real_time_factor)
         if multi:
+            # One time for all vehicles: the others step on the first simulator's clock
+            # (lockstep: it also waits for their states of each period).
             sim_values[PUBLISH_CLOCK_PARAM] = clock
-            if not clock and not options.lockstep:
-                # free-running: step on the shared clock of the first simulator (a lockstep
-                # simulator paces itself on its controller and keeps its own time)
+            if clock and options.lockstep:
+                sim_values[LOCKSTEP_PEERS_PARAM] = list(namespaces[1:])
+            if not clock:
                 sim_values['use_sim_time'] = True
         sim_values.update(own.get('simulator', {}))      # the vehicle's own win
         sim_path = add(f'{prefix}simulator.yaml', contract.SIMULATOR_NODE, sim_values,

@@ -18,6 +18,13 @@ fin commands expire after ``command_timeout`` (the speed set-point holds); see
   for a command stamped ``t_k`` before integrating one ``control_period``. No command
   within ``command_timeout`` (steady clock) -> the period runs with neutral fins, ERROR
   on diagnostics; the run goes on at real-time pace until commands return.
+* Several lockstep vehicles in one graph share one time: the clock owner lists the others
+  in ``lockstep_peers`` and integrates period ``k`` only once each peer has published its
+  state of ``t_k`` (on ``<peer>/odom``); a peer (``publish_clock: false``,
+  ``use_sim_time: true``) integrates to ``t_k+1`` only once the shared clock has reached
+  it. So no vehicle's state is ever ahead of ``/clock`` and none lags it by more than one
+  period. A peer that has not caught up within ``command_timeout`` (``start_timeout``
+  before its first state) is no longer waited for until it does (WARN on diagnostics).
 * Free-running: period ``k`` is due at ``t0 + k control_period / real_time_factor`` on the
   steady clock (drift-free deadlines, not a periodic timer that accumulates lag); a late
   tick catches up (bounded per callback), a lag beyond ``_MAX_LAG`` s is dropped and
@@ -37,8 +44,10 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidNamespaceException
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.validate_namespace import validate_namespace
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -121,6 +130,10 @@ NODE_PARAMS = (
               0.0, 3600.0, 's'),
     NodeParam('publish_clock', True, bool, 'publish /clock (false: another simulator or an '
               'external source owns the shared clock)', read_only=True),
+    NodeParam('lockstep_peers', [''], tuple, "lockstep clock owner: namespaces of the other "
+              "vehicles' lockstep simulators (e.g. ['/auv2']); a period is integrated only "
+              "once each has published its state of the current time ([''] = none)",
+              read_only=True),
     NodeParam('hardware_id', '', str, "REP 107 hardware_id on /diagnostics ('' = the "
               "node's name with its namespace, e.g. auv1/auv_dive_simulator)",
               read_only=True),
@@ -131,6 +144,26 @@ NODE_PARAMS = (
     NodeParam(_SPEED_MAX, 2.5, float, 'largest surge speed set-point (both directions); '
               'cmd/speed beyond it is rejected', 0.0, 5.0, 'm/s', True, read_only=True),
 ) if spec.name not in SimConfig.field_names())
+
+
+def lockstep_peers(values: list[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """
+    Return the absolute namespaces of ``lockstep_peers`` ('' entries dropped).
+
+    ValueError for an invalid ROS namespace or a repeated one.
+    """
+    peers = tuple('/' + v.strip().strip('/') for v in values if v.strip().strip('/'))
+    for ns in peers:
+        try:
+            validate_namespace(ns)
+        except InvalidNamespaceException as exc:
+            why = str(exc).splitlines()[0].removeprefix('Invalid namespace: ').rstrip(':')
+            msg = f'lockstep_peers: {ns!r} is not a valid namespace ({why})'
+            raise ValueError(msg) from None
+    if len(set(peers)) != len(peers):
+        msg = f'lockstep_peers: a namespace is listed twice in {list(peers)}'
+        raise ValueError(msg)
+    return peers
 
 
 def sim_param_specs() -> tuple[NodeParam, ...]:
@@ -396,10 +429,21 @@ class SimulatorNode(Node):
         # Not publishing /clock under use_sim_time: step on the shared clock (its owner's).
         self.follow_clock = (self._clock_pub is None
                              and bool(self.get_parameter('use_sim_time').value))
-        if self.follow_clock and self.lockstep:
-            msg = ('lockstep cannot follow a shared clock (publish_clock false with '
-                   'use_sim_time true); run it free-running or let it publish /clock')
+        self.peers = lockstep_peers(p['lockstep_peers'])
+        if self.peers and not (self.lockstep and self._clock_pub is not None):
+            msg = ('lockstep_peers: only a lockstep simulator that publishes /clock waits '
+                   'for peers (lockstep true, publish_clock true)')
             raise StartupError(msg)
+        own = self.get_fully_qualified_name().rpartition('/')[0]
+        if own in self.peers:
+            msg = f'lockstep_peers: {own} is this simulator'
+            raise StartupError(msg)
+        self._have_command = False   # lockstep: the pending state's command is in hand
+        self._peer_stamp: dict[str, int] = {}       # latest state stamp of each peer, ns
+        self._peer_lost: set[str] = set()           # peers not waited for until caught up
+        for ns in self.peers:
+            self.create_subscription(Odometry, f'{ns}/{contract.ODOM}',
+                                     self._guard(self._peer_state(ns)), contract.QOS_STATE)
         self._clock_ns: int | None = None      # latest shared clock time
         self._episode_t0_ns = 0                # sim time of the episode's first state
         self.episodes = 1
@@ -450,6 +494,7 @@ class SimulatorNode(Node):
         try:
             cfg = self._sim_config(values)
             parse_wait_spec(values['wait_for_subscribers'])
+            lockstep_peers(values['lockstep_peers'])
         except (ConfigError, ValueError) as exc:
             return str(exc)
         ratio = values['control_period'] / cfg.dt
@@ -518,7 +563,8 @@ class SimulatorNode(Node):
         if self.arbiter.on_torque(tau, time.monotonic_ns()):
             self._clipped(contract.CMD_PITCH_TORQUE)
         if self.lockstep:
-            self._advance()
+            self._have_command = True
+            self._try_advance()
 
     def _on_fins(self, msg: JointState) -> None:
         try:
@@ -534,7 +580,8 @@ class SimulatorNode(Node):
         if self.arbiter.on_fins(ds, dr, time.monotonic_ns()):
             self._clipped(contract.CMD_FINS)
         if self.lockstep:
-            self._advance()
+            self._have_command = True
+            self._try_advance()
 
     def _on_speed(self, msg: Float64) -> None:
         err = self.arbiter.on_speed(float(msg.data))
@@ -549,7 +596,7 @@ class SimulatorNode(Node):
         if self.follow_clock and self._clock_ns is None:
             return                       # no shared clock yet: nothing to start from
         ready = all(self._pubs[t].get_subscription_count() >= n
-                    for t, n in self._need.items())
+                    for t, n in self._need.items()) and self._peers_listen()
         waited = time.monotonic() - self._start_mono
         if not ready and waited < self.params['start_timeout']:
             return
@@ -566,6 +613,15 @@ class SimulatorNode(Node):
         if not self.lockstep and not self.follow_clock and not self.finished:
             self._start_pace(self.params['real_time_factor'])
         self._update_health()
+
+    def _peers_listen(self) -> bool:
+        """Whether every lockstep peer will receive the first /clock (its reader matched)."""
+        if not self.peers or self._clock_pub is None:
+            return True
+        readers = self.get_subscriptions_info_by_topic(contract.CLOCK)
+        listening = {r.node_namespace for r in readers}
+        return (all(ns in listening for ns in self.peers)
+                and self._clock_pub.get_subscription_count() >= len(readers))
 
     def _begin_episode(self, clock_ns: int) -> None:
         """Follow mode: the episode starts at the last period boundary of the clock."""
@@ -591,11 +647,15 @@ class SimulatorNode(Node):
             self.k = 0
             self.episodes += 1
             self.arbiter.clear_attitude()
+            self._have_command = False
             self._start_wall = time.time()
             self._last_jump_ns = time.monotonic_ns()
             self._begin_episode(ns)
             self._publish_state()
             self._update_health()
+            return
+        if self.lockstep:
+            self._try_advance()     # a peer: the next period may now be due
             return
         behind = (ns - self._episode_t0_ns) // self.period_ns - self.k
         if behind > _CLOCK_JUMP:
@@ -656,6 +716,53 @@ class SimulatorNode(Node):
         # Catch up, two periods per callback at most; the timer calls again within a pace.
         self._run_periods(min(behind, self._catchup))
 
+    def _peer_state(self, ns: str) -> Callable[[Odometry], None]:
+        def on_state(msg: Odometry) -> None:
+            stamp = cv.stamp_to_nanoseconds(msg.header.stamp)
+            self._peer_stamp[ns] = stamp
+            if ns in self._peer_lost and self._pending_ns is not None \
+                    and stamp >= self._pending_ns:
+                self._peer_lost.discard(ns)
+                self.get_logger().info(f'lockstep peer {ns} caught up; waiting for it again')
+                self._update_health()
+            self._try_advance()
+        return on_state
+
+    def _due(self) -> bool:
+        """
+        Lockstep: whether the pending period may be integrated as far as time goes.
+
+        A peer: once the shared clock has reached the period's end. The clock owner: once
+        every peer not lost has published its state of the pending time; a peer behind
+        for longer than ``command_timeout`` (``start_timeout`` before its first state)
+        is marked lost (not waited for until it catches up).
+        """
+        pending = self._pending_ns
+        if pending is None:
+            return False
+        if self.follow_clock:
+            return self._clock_ns is not None and self._clock_ns >= pending + self.period_ns
+        behind = [ns for ns in self.peers if ns not in self._peer_lost
+                  and self._peer_stamp.get(ns, -1) < pending]
+        if not behind:
+            return True
+        waited = (time.monotonic_ns() - self._wait_start_ns) * 1e-9
+        lost = [ns for ns in behind if waited > self.params[
+            'command_timeout' if ns in self._peer_stamp else 'start_timeout']]
+        for ns in lost:
+            self._peer_lost.add(ns)
+            self.get_logger().warning(
+                f'lockstep peer {ns} has not published t = {pending * 1e-9:.3f} s in '
+                f'{waited:.1f} s; no longer waiting for it until it catches up')
+        if lost:
+            self._update_health()
+        return len(lost) == len(behind)
+
+    def _try_advance(self) -> None:
+        """Lockstep: integrate the pending period once its command is in and it is due."""
+        if self._have_command and self._due():
+            self._advance()
+
     def _run_periods(self, n: int) -> None:
         """Free-running: integrate ``n`` periods with the arbitrated commands."""
         for _ in range(n):
@@ -679,6 +786,7 @@ class SimulatorNode(Node):
             self.arbiter.clear_attitude()
             self._lockstep_timed_out = False
         self._pending_ns = None
+        self._have_command = False
         try:
             self.plant.step(self.period, command)
         except (FloatingPointError, ValueError) as exc:
@@ -695,12 +803,14 @@ class SimulatorNode(Node):
         if self.started and self.n_end is not None and self.k >= self.n_end:
             self._finish(0)      # duration lowered live to the current time or below
             return
-        if self.lockstep and self._pending_ns is not None:
+        if self.lockstep and self._have_command:
+            self._try_advance()                   # a peer's time-out may make it due
+        elif self.lockstep and self._pending_ns is not None:
             waited = (time.monotonic_ns() - self._wait_start_ns) * 1e-9
             limit = self.params['command_timeout']
             if self._lockstep_timed_out:
                 limit = min(limit, self.period)   # keep going at real-time pace meanwhile
-            if waited > limit:
+            if waited > limit and self._due():
                 if not self._lockstep_timed_out:
                     self.get_logger().error('command timeout: no command for the pending '
                                             'state; fins neutral')
@@ -799,6 +909,8 @@ class SimulatorNode(Node):
                 reasons.append((WARN, 'shared clock stalled'))
             if self._recent(self._last_jump_ns, now):
                 reasons.append((WARN, 'shared clock jumped back: new episode'))
+            if self._peer_lost:
+                reasons.append((WARN, 'lockstep peer not stepping; not waited for'))
         if not reasons or all(level == OK for level, _ in reasons) and not self.finished:
             reasons.insert(0, (OK, 'running'))
         level = max(lv for lv, _ in reasons)
@@ -818,6 +930,8 @@ class SimulatorNode(Node):
                 'max_lag': f'{self._max_lag_ns * 1e-9:.4f}', 'overruns': self.overruns,
                 'publish_clock': self._clock_pub is not None,
                 'follow_clock': self.follow_clock, 'episodes': self.episodes,
+                'lockstep_peers': ','.join(self.peers),
+                'lockstep_peers_lost': ','.join(sorted(self._peer_lost)),
                 'episode_start': f'{self._start_wall:.3f}'}
 
     def _update_health(self, force: bool = False) -> None:

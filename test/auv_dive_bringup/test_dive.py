@@ -255,6 +255,14 @@ def _vehicle_errors(bag_dir: Path, ns: str) -> tuple[int, float, float]:
     return len(arr), float(np.sqrt(np.mean(late[:, 1] ** 2))), float(np.mean(arr[:, 2]))
 
 
+def _safe_rows(bag_dir: Path, ns: str) -> int:
+    """Rows of one vehicle's controller/internals with safe = 1."""
+    n = 0
+    for _, msg in open_bag(bag_dir).decoded([f'{ns}/controller/internals']):
+        n += msg.data[msg.layout.dim[0].label.split(',').index('safe')] > 0.5
+    return n
+
+
 def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> None:
     plan = bringup_plan.plan_run(bringup_plan.RunOptions(
         out=tmp_path / 'run', duration=8.0, vehicles=('auv1', 'auv2'),
@@ -272,4 +280,14 @@ def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> Non
     assert n1 == n2 == 401
     assert rms1 < 1.0 and rms2 < 1.0, (rms1, rms2)   # both track their own reference
     assert zd2 - zd1 == pytest.approx(2.0, abs=0.05)
+    # One time for both: neither controller saw a state ahead of the shared clock (it
+    # would go safe), and by the DDS source stamps (one system clock) auv2 published its
+    # state of t after the clock reached t, the owner the clock of t + T after that state.
+    for ns in ('/auv1', '/auv2'):
+        assert _safe_rows(plan.bag, ns) == 0, ns
+    bag = open_bag(plan.bag)
+    sent = {topic: sorted(r.publish_time for r in bag.messages([topic]))
+            for topic in ('/clock', '/auv2/odom')}
+    order = [t for pair in zip(sent['/clock'], sent['/auv2/odom']) for t in pair]
+    assert len(order) == 802 and order == sorted(order)
     _no_tracebacks(plan.out)

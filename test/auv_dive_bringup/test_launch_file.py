@@ -207,9 +207,17 @@ def test_namespace_and_two_vehicles(launch_module: Any, tmp_path: Path) -> None:
         ('/auv2', 'controller'), ('/auv2', 'simulator')]
     files = {n.kwargs['namespace']: n.kwargs['parameters'] for n in nodes
              if n.kwargs['executable'] == 'simulator'}
-    clock = {ns: yaml.safe_load(Path(f[0]).read_text())['/**']['ros__parameters'][
-        bringup_plan.PUBLISH_CLOCK_PARAM] for ns, f in files.items()}
-    assert clock == {'/auv1': True, '/auv2': False}        # one shared /clock
+    sims = {ns: yaml.safe_load(Path(f[0]).read_text())['/**']['ros__parameters']
+            for ns, f in files.items()}
+    clock = {ns: v[bringup_plan.PUBLISH_CLOCK_PARAM] for ns, v in sims.items()}
+    assert clock == {'/auv1': True, '/auv2': False}        # one shared /clock ...
+    # ... and one time: the owner waits for auv2's lockstep states, auv2 for the clock.
+    assert sims['/auv1'][bringup_plan.LOCKSTEP_PEERS_PARAM] == ['/auv2']
+    assert sims['/auv2']['use_sim_time'] is True and 'use_sim_time' not in sims['/auv1']
+    assert bringup_plan.LOCKSTEP_PEERS_PARAM not in sims['/auv2']
+    # auv2 starts once its controller, the recorder and the owner read its odom.
+    assert 'odom:3' in sims['/auv2']['wait_for_subscribers']
+    assert 'odom:2' in sims['/auv1']['wait_for_subscribers']
     rec = [n for n in nodes if n.kwargs['executable'] == 'recorder'][0]
     topics = yaml.safe_load(Path(rec.kwargs['parameters'][1]).read_text())[
         '/**']['ros__parameters']['topics']

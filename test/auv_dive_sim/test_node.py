@@ -189,6 +189,42 @@ def test_startup_routine_runs_once_whatever_was_queued(ros_env: dict) -> None:
         rclpy.try_shutdown(context=context)
 
 
+def test_lockstep_owner_marks_a_silent_peer_lost_until_it_catches_up(ros_env: dict) -> None:
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = SimulatorNode(context=context, parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('lockstep_peers', value=['auv2']),
+            Parameter('start_timeout', value=5.0), Parameter('command_timeout', value=0.5),
+            Parameter('wait_for_subscribers', value=['odom'])])
+        assert node.peers == ('/auv2',)
+        node.params.values['start_timeout'] = 0.0          # start without subscribers ...
+        node._on_start()
+        node.params.values['start_timeout'] = 5.0          # ... the peer gets 5 s to appear
+        on_peer = node._peer_state('/auv2')
+        node._have_command = True
+        assert node._pending_ns == 0 and not node._due()    # never seen, within 5 s
+        node._wait_start_ns -= 6 * _NS_S
+        node._try_advance()                                  # lost: period 0 integrated
+        assert node.k == 1 and node._peer_lost == {'/auv2'}
+        assert 'lockstep peer not stepping' in node.health()[1]
+        state = Odometry()
+        state.header.stamp = cv.seconds_to_stamp(0.0)
+        on_peer(state)                                       # behind (pending 0.02 s)
+        assert node._peer_lost == {'/auv2'}
+        state.header.stamp = cv.seconds_to_stamp(0.02)
+        on_peer(state)                                       # caught up: waited for again
+        assert node._peer_lost == set() and 'peer' not in node.health()[1]
+        node._have_command = True
+        node._try_advance()
+        assert node.k == 2 and not node._due()               # 0.04 s: the peer is at 0.02 s
+        node._wait_start_ns -= 1 * _NS_S                     # seen: command_timeout applies
+        assert node._due() and node._peer_lost == {'/auv2'}
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 # -- DDS: parameters, lockstep -----------------------------------------------------------
 
 @pytest.mark.ros
@@ -198,8 +234,11 @@ def test_refuses_invalid_params_file(config_dir: Path, tmp_path: Path, ros_env: 
              ('    initial_eta: [0.0, 0.0, 10.0]\n', 'initial_eta'),
              ('    dfz_gain: 1\n', 'dfz_gain'), ('    speed_max: -1.0\n', 'speed_max'),
              ('    publish_clock: false\n    wait_for_subscribers: ["clock"]\n', 'clock'),
-             ('    lockstep: true\n    publish_clock: false\n    use_sim_time: true\n',
-              'lockstep cannot follow'))
+             ('    lockstep: false\n    lockstep_peers: ["/auv2"]\n', 'lockstep_peers'),
+             ('    lockstep: true\n    lockstep_peers: ["/2x"]\n', 'not a valid namespace'),
+             ('    lockstep: true\n    lockstep_peers: ["auv2", "/auv2"]\n', 'twice'),
+             ('    lockstep: true\n    publish_clock: false\n    lockstep_peers: ["/a"]\n',
+              'lockstep_peers'))
     for body, name in cases:
         bad = _params(tmp_path, body, f'bad_{name}.yaml')
         res = subprocess.run(
@@ -577,6 +616,79 @@ def test_second_vehicle_steps_on_the_shared_clock(config_dir: Path, tmp_path: Pa
             assert sim1.stop() == 0, sim1.output()
             if sim2 is not None:
                 assert sim2.stop() == 0, sim2.output()
+
+
+@pytest.mark.ros
+def test_lockstep_vehicles_share_one_time(config_dir: Path, tmp_path: Path,
+                                          ros_env: dict) -> None:
+    """The clock owner waits for its lockstep peer's state of each period, the peer for the
+    clock: a stalled controller on either vehicle stalls both; a peer silent beyond the
+    owner's command_timeout is reported and no longer waited for; both runs complete."""
+    owner = _params(tmp_path, '    lockstep: true\n    lockstep_peers: ["auv2"]\n'
+                              '    command_timeout: 1.5\n    duration: 2.0\n'
+                              '    exit_at_end: true\n', 'owner.yaml', key='/**')
+    peer = _params(tmp_path, '    lockstep: true\n    publish_clock: false\n'
+                             '    use_sim_time: true\n    command_timeout: 600.0\n'
+                             '    duration: 2.0\n    exit_at_end: true\n'
+                             '    wait_for_subscribers: ["odom:2"]\n',   # probe and owner
+                   'peer.yaml', key='/**')
+    hold1, hold2 = 500 * MS, 1000 * MS      # auv1's state left unanswered; auv2's last answer
+    lost = f'auv1/{NODE}: commands'
+    with Probe() as probe:
+        pubs = {ns: probe.publisher(f'/{ns}/{contract.CMD_PITCH_TORQUE}', WrenchStamped,
+                                    contract.QOS_COMMAND) for ns in ('auv1', 'auv2')}
+        answer2: dict[str, Any] = {'on': True, 'last': -1, 'stamp': None}
+
+        def reply(ns: str, stamp) -> None:
+            cmd = cv.pitch_torque_to_wrench(0.0, 0.0)
+            cmd.header.stamp = stamp
+            pubs[ns].publish(cmd)
+
+        def on_odom1(msg: Odometry) -> None:
+            if cv.stamp_to_nanoseconds(msg.header.stamp) != hold1:
+                reply('auv1', msg.header.stamp)
+
+        def on_odom2(msg: Odometry) -> None:
+            ns = cv.stamp_to_nanoseconds(msg.header.stamp)
+            answer2['last'], answer2['stamp'] = ns, msg.header.stamp
+            if answer2['on'] and ns <= hold2:
+                reply('auv2', msg.header.stamp)
+            elif answer2['on'] is None:
+                reply('auv2', msg.header.stamp)
+
+        clock = probe.record('/clock', Clock, contract.QOS_CLOCK)
+        odom1 = probe.record('/auv1/odom', Odometry, contract.QOS_STATE, on_odom1)
+        odom2 = probe.record('/auv2/odom', Odometry, contract.QOS_STATE, on_odom2)
+        _diag_probe(probe)
+        sim1 = _start(config_dir, tmp_path, ros_env, owner, ns='/auv1', log='sim1.log')
+        sim2 = _start(config_dir, tmp_path, ros_env, peer, ns='/auv2', log='sim2.log')
+        try:
+            assert probe.wait_for(lambda: _has(probe, b'\x01', 'lockstep peer not stepping',
+                                               lost), 60), sim1.output() + sim2.output()
+            assert answer2['last'] == hold2 + 20 * MS      # the peer waits for its command
+            answer2['on'] = None                            # its controller is back
+            reply('auv2', answer2['stamp'])
+            assert sim1.wait(60) == 0, sim1.output()
+            assert sim2.wait(60) == 0, sim2.output()
+        finally:
+            sim1.stop()
+            sim2.stop()
+        full = [k * 20 * MS for k in range(101)]
+        assert _stamps(probe, '/auv1/odom') == full and _stamps(probe, '/auv2/odom') == full
+        ticks = [cv.stamp_to_nanoseconds(m.clock) for _, m in clock]
+        assert ticks == full
+        rx_clock = {cv.stamp_to_nanoseconds(m.clock): t for t, m in clock}
+        rx2 = {cv.stamp_to_nanoseconds(m.header.stamp): t for t, m in odom2}
+        # auv1's controller stalls at 0.5 s: the peer's next state waits for the clock.
+        assert rx2[hold1 + 20 * MS] - rx2[hold1] > 1.0
+        assert rx2[hold1 + 20 * MS] >= rx_clock[hold1 + 20 * MS] - 0.05
+        # auv2's controller stalls after 1.0 s (its state of 1.02 s unanswered): the owner
+        # integrates to 1.04 s, one period ahead, then waits until its command_timeout
+        # gives up on the peer.
+        assert rx_clock[hold2 + 60 * MS] - rx_clock[hold2 + 40 * MS] > 1.0
+        assert rx_clock[hold2 + 40 * MS] - rx_clock[hold2 + 20 * MS] < 1.0
+        assert _val(probe, 'lockstep_peers', lost) == '/auv2'
+        assert len(odom1) == len(odom2) == 101
 
 
 @pytest.mark.ros
