@@ -129,8 +129,8 @@ class ArrayNamespace(Protocol[V]):
     def stack(self, values: Sequence[V], /) -> np.ndarray:
         """Return a per-vehicle vector of per-vehicle scalars."""
 
-    def concat(self, vectors: Sequence[np.ndarray], /) -> np.ndarray:
-        """Per-vehicle vectors joined along the leading axis."""
+    def prepend(self, x: V | float, v: np.ndarray, /) -> np.ndarray:
+        """Return the per-vehicle vector ``[x; v]``: a per-vehicle scalar before a vector."""
 
     def entries(self, v: np.ndarray, idx: Sequence[int], /) -> list[V]:
         """Entries ``idx`` of a per-vehicle vector, as per-vehicle scalars."""
@@ -177,13 +177,13 @@ class ScalarBackend:
 
     @staticmethod
     def logical_and(a: Any, b: Any) -> bool:
-        """Return ``a and b`` of two conditions."""
-        return bool(a) and bool(b)
+        """Return ``a and b`` of two conditions (a bool; no call to ``bool``)."""
+        return True if a and b else False
 
     @staticmethod
     def logical_or(a: Any, b: Any) -> bool:
-        """Return ``a or b`` of two conditions."""
-        return bool(a) or bool(b)
+        """Return ``a or b`` of two conditions (a bool; no call to ``bool``)."""
+        return True if a or b else False
 
     # ``not a`` and ``bool(mask)`` (one vehicle: any = all = the condition), as builtins:
     # a C call costs about half of a Python one on the hot path
@@ -194,7 +194,7 @@ class ScalarBackend:
     @staticmethod
     def dot(w: np.ndarray, v: np.ndarray) -> float:
         """``w^T v`` over the leading axis: (k,), (k,) -> float."""
-        return float(np.dot(w, v))          # np.dot: the same BLAS sum as @, faster call
+        return float(w.dot(v))          # the method: the BLAS sum of np.dot and @, faster
 
     @staticmethod
     def coeffs(w: np.ndarray) -> list[float]:
@@ -226,7 +226,7 @@ class ScalarBackend:
     @staticmethod
     def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
         """``m v``: (k, m), (m,) -> (k,)."""
-        out: np.ndarray = np.dot(m, v)
+        out: np.ndarray = m.dot(v)
         return out
 
     @staticmethod
@@ -241,9 +241,12 @@ class ScalarBackend:
         return np.array(values, dtype=float)
 
     @staticmethod
-    def concat(vectors: Sequence[np.ndarray]) -> np.ndarray:
-        """Vectors joined along the leading axis: (k1,), (k2,) ... -> (k1 + k2 + ...,)."""
-        return np.concatenate(vectors)
+    def prepend(x: float, v: np.ndarray) -> np.ndarray:
+        """Return ``[x; v]``: a float before a (k,) vector -> a new (k + 1,) vector."""
+        out = np.empty(v.shape[0] + 1)      # two assignments: half a concatenate's cost
+        out[0] = x
+        out[1:] = v
+        return out
 
     @staticmethod
     def entries(v: np.ndarray, idx: Sequence[int]) -> list[float]:
@@ -425,10 +428,12 @@ class ArrayBackend:
         return np.stack([np.broadcast_to(np.asarray(v, dtype=float), (self.n,))
                          for v in values])
 
-    @staticmethod
-    def concat(vectors: Sequence[np.ndarray]) -> np.ndarray:
-        """Per-vehicle vectors joined along the leading axis: (k1, n), (k2, n) -> (k, n)."""
-        return np.concatenate(vectors, axis=0)
+    def prepend(self, x: Any, v: np.ndarray) -> np.ndarray:
+        """Return ``[x; v]``: an (n,) array (or a float) before a (k, n) vector -> (k + 1, n)."""
+        out = np.empty((v.shape[0] + 1, self.n))
+        out[0] = x
+        out[1:] = v
+        return out
 
     @staticmethod
     def entries(v: np.ndarray, idx: Sequence[int]) -> list[np.ndarray]:

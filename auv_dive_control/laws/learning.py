@@ -140,7 +140,7 @@ def composite_step(cfg: LearnConfig, c: LearnConstants, ls: LearnState[V], q: V,
     phi_f = phi_s + ls.phi_prev
     phi_f *= 0.5 * a
     phi_f += ls.phi_f * (1.0 - a)
-    psi = xp.concat([xp.stack([dq_f * (1.0 / RHO_SCALE)]), -phi_f])
+    psi = xp.prepend(dq_f * (1.0 / RHO_SCALE), -phi_f)
     beta = c.beta
     g = 1.0 - beta
     q_mat = xp.outer(psi, psi * g)
