@@ -70,7 +70,8 @@ from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinConstants, K
                                               speed_schedule_params)
 from auv_dive_control.laws.learning import (EXTRA, PLANAR, RHO_SCALE, LearnConfig,
                                             LearnConstants, LearnState, composite_step,
-                                            learn_initial, regressor, regressor_names)
+                                            learn_initial, regressor, regressor_at,
+                                            regressor_names)
 from auv_dive_control.laws.spec import (ControllerParams, LawInputs, LawSpec, ParamSpec,
                                         float_param, nonnegative, positive, with_defaults)
 from auv_dive_core.backend import ArrayNamespace, V
@@ -525,8 +526,8 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
                 conf = xp.clip((s.r_hi - ratio) * c.inv_r, 0.0, 1.0)
             else:
                 conf = 0.0
-        w_ff: V = (xp.lincomb(w_phys, regressor(xp, inp.roll, o.th_c, inp.u, inp.w, o.q_c,
-                                                s.extra)) if s.desired else w_phi)
+        w_ff: V = (xp.lincomb(w_phys, regressor_at(xp, raw, o.th_c, o.q_c, s.extra))
+                   if s.desired else w_phi)
         if s.learning or s.ff_gain != 1.0:
             w_ff = w_ff * (s.ff_gain * conf)
     else:

@@ -32,7 +32,8 @@ import numpy as np
 
 from auv_dive_core.backend import ArrayNamespace, V
 
-__all__ = ['PLANAR', 'EXTRA', 'RHO_SCALE', 'regressor_names', 'regressor', 'LearnConfig',
+__all__ = ['PLANAR', 'EXTRA', 'RHO_SCALE', 'regressor_names', 'regressor', 'regressor_at',
+           'LearnConfig',
            'LearnConstants', 'LearnState', 'learn_initial', 'composite_step']
 
 #: (name, nominal scale) of the planar regressor entries, in order
@@ -62,6 +63,24 @@ def regressor(xp: ArrayNamespace[V], roll: V, theta: V, u: V, w: V, q: V,
     if extra:
         out.append(q * xp.abs(q))
         out.append(w * xp.abs(w))
+    return out
+
+
+def regressor_at(xp: ArrayNamespace[V], raw: list[V], theta: V, q: V, extra: bool
+                 ) -> list[V]:
+    """
+    Return the regressor at another pitch ``theta`` (rad) and pitch rate ``q`` (rad/s).
+
+    ``raw`` is :func:`regressor` at the same roll and speeds ``u, w``: the entries that
+    depend on neither ``theta`` nor ``q`` are taken from it (the same values, computed once).
+    """
+    st, ct = xp.sin(theta), xp.cos(theta)
+    u, w, cp = raw[0], raw[1], raw[10]
+    out = [u, w, q, raw[3], raw[4], u * q, raw[6], w * q, q * q, st, cp, ct, st * st,
+           st * cp, st * ct, raw[15], cp * ct, ct * ct]
+    if extra:
+        out.append(q * xp.abs(q))
+        out.append(raw[19])
     return out
 
 
