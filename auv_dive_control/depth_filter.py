@@ -66,7 +66,8 @@ def depth_filter_step(s: DepthFilterState[V], z: V, z_dot: V, omega: float, dt: 
         return (DepthFilterState(s.z_f, z_dot, True) if s.initialised else s), z
     z_f = (complementary_step(s.z_f, s.zdot_prev, z, z_dot, omega, dt, gain)
            if s.initialised else z)
-    return DepthFilterState(z_f, z_dot, True), z_f
+    new: DepthFilterState[V] = tuple.__new__(DepthFilterState, (z_f, z_dot, True))
+    return new, z_f     # tuple.__new__: the NamedTuple without its Python-level __new__
 
 
 class DepthFilter:

@@ -135,4 +135,5 @@ def fin_predict(xp: ArrayNamespace[V], angle: V, command: V, dt: float, limit: f
         lag_area = target * t2
     end = target - sgn * r0 * e2
     mean = (angle * t1 + (0.5 * rate) * sgn * t1 * t1 + lag_area) * (1.0 / dt)
-    return FinStep(end, mean, dist > knee, command != target)
+    out: FinStep[V] = tuple.__new__(FinStep, (end, mean, dist > knee, command != target))
+    return out          # tuple.__new__: the NamedTuple without its Python-level __new__

@@ -714,11 +714,12 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
         xp.logical_or(xp.logical_or(shift > s.inf_e_z, shift < -s.inf_e_z),
                       xp.abs(inp.z_d_dot) > u0 * c.sin_th),
         xp.logical_and(duty > s.inf_duty, xp.abs(e_z) > s.inf_e_z))
-    new = AdaptiveState(
-        KinState(True, o.th_c, o.th_c_dot, o.q_c, o.q_c_dot, xi_z, xi_th, xi_q,
-                 inp.z_d_ddot, tau_cmd),
+    # tuple.__new__: the same NamedTuple values without their Python-level __new__ (hot path)
+    new: AdaptiveState[V] = tuple.__new__(AdaptiveState, (
+        tuple.__new__(KinState, (True, o.th_c, o.th_c_dot, o.q_c, o.q_c_dot, xi_z, xi_th,
+                                 xi_q, inp.z_d_ddot, tau_cmd)),
         zf, nu, nu_dot, l_hat, rho_new, w_new, d_new, d1_new, u_f, fin, duty, learn, count,
-        w_report)
+        w_report))
     L1, L2, L3, L4, L5 = l_hat  # noqa: N806  (the internals' names)
     if s.planar:
         w_norm, *tracked = w_report

@@ -29,6 +29,10 @@ __all__ = ['Controller', 'ControllerSnapshot', 'ScalarController', 'BatchControl
 
 X = TypeVar('X')
 
+#: (z_min, z_max, z_d_shift) of a plain Reference: the LawInputs defaults (no envelope)
+_NO_ENVELOPE = (LawInputs._field_defaults['z_min'], LawInputs._field_defaults['z_max'],
+                LawInputs._field_defaults['z_d_shift'])
+
 
 class ControllerSnapshot(NamedTuple, Generic[X]):
     """Everything a controller holds between steps (``get_state``/``set_state``)."""
@@ -170,13 +174,13 @@ class ScalarController(_Facade):
             shift = float(ref.z_d_shift)
             if not math.isfinite(shift):
                 _reject(state, ref, dt)
-            inputs = LawInputs(el[2], el[3], el[4], nl[0], nl[2], nl[4], z_dot, nu, z_d,
-                               z_d_dot, z_d_ddot, None if ach is None else float(ach),
-                               self._frozen, float(ref.z_min), float(ref.z_max), shift)
+            z_min, z_max = float(ref.z_min), float(ref.z_max)
         else:
-            inputs = LawInputs(el[2], el[3], el[4], nl[0], nl[2], nl[4], z_dot, nu, z_d,
-                               z_d_dot, z_d_ddot, None if ach is None else float(ach),
-                               self._frozen)
+            z_min, z_max, shift = _NO_ENVELOPE
+        # tuple.__new__: the NamedTuple without its Python-level __new__ (hot path)
+        inputs: LawInputs[float] = tuple.__new__(LawInputs, (
+            el[2], el[3], el[4], nl[0], nl[2], nl[4], z_dot, nu, z_d, z_d_dot, z_d_ddot,
+            None if ach is None else float(ach), self._frozen, z_min, z_max, shift))
         self._state, tau, self._last = self.spec.step(self._settings, self._state, inputs, dt,
                                                       SCALAR)
         return float(tau)

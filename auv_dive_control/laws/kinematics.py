@@ -359,8 +359,9 @@ def kinematics(s: KinSettings, k: KinState[V], inp: LawInputs[V], dt: float,
     else:
         q_c, q_c_dot = q_d, q_rate
     v_th = e_th - k.xi_th if s.comp else e_th
-    return KinOut(theta_d0, e_th, v_th, q_d0, q - q_c, th_c, th_c_dot, q_c, q_c_dot, theta_d,
-                  clipped, up, xz_dot)
+    out: KinOut[V] = tuple.__new__(KinOut, (theta_d0, e_th, v_th, q_d0, q - q_c, th_c, th_c_dot,
+                                            q_c, q_c_dot, theta_d, clipped, up, xz_dot))
+    return out          # tuple.__new__: the NamedTuple without its Python-level __new__
 
 
 def compensate(s: KinSettings, k: KinState[V], o: KinOut[V], dtau: V | float, rho0: float,
