@@ -354,8 +354,13 @@ def stage_step(c: StageConfig, st: StageState[V], z_d: V, z_d_dot: V, z_d_ddot: 
             x = xp.where(ok, x_lin, x_sat)
             x_dot = xp.where(ok, xd_lin, xd_sat)
             x_ddot = xp.where(ok, a1, xdd_sat)
-    new = StageState(True, u_f, x, x_dot, x_ddot, z_d, z_d_dot, z_d_ddot)
-    return new, ShapedReference(x, x_dot, x_ddot, *_bounds(c), z_d - x)
+    # tuple.__new__: the NamedTuples without their Python-level __new__ (every control step)
+    state: StageState[V] = tuple.__new__(StageState, (True, u_f, x, x_dot, x_ddot, z_d,
+                                                      z_d_dot, z_d_ddot))
+    lo_env, hi_env = _bounds(c)
+    shaped: ShapedReference = tuple.__new__(ShapedReference, (x, x_dot, x_ddot, lo_env,
+                                                              hi_env, z_d - x))
+    return state, shaped
 
 
 def _bounds(c: StageConfig) -> tuple[float, float]:

@@ -654,7 +654,9 @@ class ControllerRuntime:
             self._sync_stage()
         shaped: ShapedReference = reference.shape(raw, float(eta[2]), float(state.z_dot),
                                                   float(state.nu[0]), dt)
-        ref = Reference(shaped.z_d, shaped.z_d_dot, shaped.z_d_ddot)
+        # tuple.__new__: the NamedTuples without their Python-level __new__ (every step)
+        ref: Reference = tuple.__new__(Reference, (shaped.z_d, shaped.z_d_dot,
+                                                   shaped.z_d_ddot))
         law = self.law
         tau = law.step(self._law_state(state) if self._check_achieved or
                        state.tau_achieved is not None else state, shaped, dt)
@@ -672,7 +674,8 @@ class ControllerRuntime:
         self.steps += 1
         self._tau = tau
         self._last_ref = ref
-        return Command(tau, stamp_ns, False, True, row, ref)
+        out: Command = tuple.__new__(Command, (tau, stamp_ns, False, True, row, ref))
+        return out
 
     def _track(self, stamp_ns: int, state: VehicleState) -> None:
         """Inactive with kept estimates: step the law frozen so its filters stay current."""

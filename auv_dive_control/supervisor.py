@@ -280,7 +280,9 @@ class StateSupervisor:
             return Verdict('future', f'stamp {(stamp_ns - clock_ns) * 1e-9:.3f} s ahead of '
                            f'the clock (tolerance {cfg.future_tolerance:g} s)')
         eta = state.eta
-        now = _Anchor(stamp_ns, float(eta[2]), float(eta[3]), float(eta[4]))
+        # tuple.__new__: the NamedTuple without its Python-level __new__ (every state)
+        now: _Anchor = tuple.__new__(_Anchor, (stamp_ns, float(eta[2]), float(eta[3]),
+                                               float(eta[4])))
         last = self._last
         if stamp_ns == 0 and clock_ns is not None and clock_ns > self._restart_ns:
             return Verdict('zero_stamp', f'stamp 0 (unset) with the clock at '
