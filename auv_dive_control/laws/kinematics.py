@@ -319,7 +319,6 @@ def kinematics(s: KinSettings, k: KinState[V], inp: LawInputs[V], dt: float,
                       q_c_dot, theta_d, clipped, up)
     # exact: type-2 command filters stepped ramp-invariantly (v = 0 without feed-forward)
     c = kin_constants(s, dt) if kc is None else kc
-    zero = xp.full(0.0)
     w_t = s.omega_theta
     if s.ff:
         zr = inp.z_dot if z_rate is None else z_rate
@@ -330,10 +329,10 @@ def kinematics(s: KinSettings, k: KinState[V], inp: LawInputs[V], dt: float,
         if xp.any(clipped):            # at a bound: the bound's rate (envelope) or zero
             on_env = xp.logical_or(xp.logical_and(theta_d == up, up < s.theta_max),
                                    xp.logical_and(theta_d == lo, lo > -s.theta_max))
-            env_rate = xp.where(on_env, s.k_env * zr / u0, zero)
+            env_rate = xp.where(on_env, s.k_env * zr / u0, 0.0)
             th_rate = xp.where(clipped, env_rate, th_rate)
     else:
-        ez_dot = th_rate = zero
+        ez_dot = th_rate = xp.full(0.0)
     if k.init:
         th_c, th_c_dot = ramp_step(c.phi_theta, dt, k.th_c, k.th_c_dot, theta_d, th_rate)
     else:
@@ -351,9 +350,9 @@ def kinematics(s: KinSettings, k: KinState[V], inp: LawInputs[V], dt: float,
     if s.ff:
         q_rate: V = u0 * (ez_dot - xz_dot) - k2 * (q - th_c_dot) + th_c_ddot
         if xp.any(q_d != q_d0):
-            q_rate = xp.where(q_d != q_d0, zero, q_rate)
+            q_rate = xp.where(q_d != q_d0, 0.0, q_rate)
     else:
-        q_rate = zero
+        q_rate = xp.full(0.0)
     if k.init:
         q_c, q_c_dot = ramp_step(c.phi_q, dt, k.q_c, k.q_c_dot, q_d, q_rate)
     else:
