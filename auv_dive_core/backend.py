@@ -129,8 +129,8 @@ class ArrayNamespace(Protocol[V]):
     def stack(self, values: Sequence[V], /) -> np.ndarray:
         """Return a per-vehicle vector of per-vehicle scalars."""
 
-    def prepend(self, x: V | float, v: np.ndarray, /) -> np.ndarray:
-        """Return the per-vehicle vector ``[x; v]``: a per-vehicle scalar before a vector."""
+    def prepend(self, head: Sequence[V | float], v: np.ndarray, /) -> np.ndarray:
+        """Return the per-vehicle vector ``[head; v]``: per-vehicle scalars before a vector."""
 
     def entries(self, v: np.ndarray, idx: Sequence[int], /) -> list[V]:
         """Entries ``idx`` of a per-vehicle vector, as per-vehicle scalars."""
@@ -241,11 +241,13 @@ class ScalarBackend:
         return np.array(values, dtype=float)
 
     @staticmethod
-    def prepend(x: float, v: np.ndarray) -> np.ndarray:
-        """Return ``[x; v]``: a float before a (k,) vector -> a new (k + 1,) vector."""
-        out = np.empty(v.shape[0] + 1)      # two assignments: half a concatenate's cost
-        out[0] = x
-        out[1:] = v
+    def prepend(head: Sequence[float], v: np.ndarray) -> np.ndarray:
+        """Return ``[head; v]``: m floats before a (k,) vector -> a new (m + k,) vector."""
+        m = len(head)
+        out = np.empty(m + v.shape[0])      # assignments: half a concatenate's cost
+        for i, x in enumerate(head):
+            out[i] = x
+        out[m:] = v
         return out
 
     @staticmethod
@@ -428,11 +430,13 @@ class ArrayBackend:
         return np.stack([np.broadcast_to(np.asarray(v, dtype=float), (self.n,))
                          for v in values])
 
-    def prepend(self, x: Any, v: np.ndarray) -> np.ndarray:
-        """Return ``[x; v]``: an (n,) array (or a float) before a (k, n) vector -> (k + 1, n)."""
-        out = np.empty((v.shape[0] + 1, self.n))
-        out[0] = x
-        out[1:] = v
+    def prepend(self, head: Sequence[Any], v: np.ndarray) -> np.ndarray:
+        """Return ``[head; v]``: m (n,) arrays (or floats) before a (k, n) vector -> (m + k, n)."""
+        m = len(head)
+        out = np.empty((m + v.shape[0], self.n))
+        for i, x in enumerate(head):
+            out[i] = x
+        out[m:] = v
         return out
 
     @staticmethod

@@ -670,7 +670,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
             w_s = scaled_weights(s, w)
             w_s_new = w_s
             if s.learning:
-                theta = xp.prepend(rho_new * RHO_SCALE, w_s)
+                theta = xp.prepend((rho_new * RHO_SCALE,), w_s)
                 learn, theta = composite_step(s.learn, c.learn, learn, inp.q, tau_ach, phi_s,
                                               theta, update, xp)
                 if update:

@@ -112,11 +112,13 @@ class LearnState(NamedTuple, Generic[V]):
     """
     Regression filters and memory (one set per vehicle).
 
-    ``q_l, tau_l``: pitch rate (rad/s) and achieved
-    torque (N m) at the last instant; ``dq_f, tau_f``: filtered pitch acceleration and
-    torque; ``phi_prev, phi_f``: last and filtered scaled regressor (k,); ``Q`` (k+1, k+1),
-    ``r`` (k+1,): the memory; ``tr_q``: its trace; ``ep2, tf2``: mean squares of the
-    prediction error and of ``tau_f``; ``e_pred``: the last prediction error (N m).
+    ``q_l, tau_l``: pitch rate (rad/s) and achieved torque (N m) at the last instant;
+    ``dq_f, tau_f``: filtered pitch acceleration and torque; ``phi_prev, phi_f``: last and
+    filtered scaled regressor (k,); ``memory`` (k+2, k+2): the memory of ``[tau_f; psi]``
+    (one product updates both parts), with ``Q`` (k+1, k+1) and ``r`` (k+1,) its views
+    :attr:`Q` and :attr:`r` (the corner entry, the memory of ``tau_f^2``, is not used);
+    ``tr_q``: the trace of ``Q``; ``ep2, tf2``: mean squares of the prediction error and of
+    ``tau_f``; ``e_pred``: the last prediction error (N m).
     """
 
     q_l: V
@@ -125,21 +127,30 @@ class LearnState(NamedTuple, Generic[V]):
     tau_f: V
     phi_prev: np.ndarray
     phi_f: np.ndarray
-    Q: np.ndarray
-    r: np.ndarray
+    memory: np.ndarray
     tr_q: V
     ep2: V
     tf2: V
     e_pred: V
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802  (the paper's name)
+        """The memory ``Q`` of ``psi psi^T``, (k+1, k+1) / (k+1, k+1, n) (a view)."""
+        return self.memory[1:, 1:]
+
+    @property
+    def r(self) -> np.ndarray:
+        """The memory ``r`` of ``tau_f psi``, (k+1,) / (k+1, n) (a view)."""
+        return self.memory[1:, 0]
 
 
 def learn_initial(k: int, xp: ArrayNamespace[V]) -> LearnState[V]:
     """Empty memory for a k-entry regressor."""
     z = xp.full(0.0)
     return LearnState(z, z, z, z, xp.full_vector(0.0, k), xp.full_vector(0.0, k),
-                      xp.full_vector(0.0, (k + 1) * (k + 1)).reshape(
-                          (k + 1, k + 1) + (() if xp.n is None else (xp.n,))),
-                      xp.full_vector(0.0, k + 1), z, z, z, z)
+                      xp.full_vector(0.0, (k + 2) * (k + 2)).reshape(
+                          (k + 2, k + 2) + (() if xp.n is None else (xp.n,))),
+                      z, z, z, z)
 
 
 def composite_step(cfg: LearnConfig, c: LearnConstants, ls: LearnState[V], q: V, tau_a: V,
@@ -159,13 +170,15 @@ def composite_step(cfg: LearnConfig, c: LearnConstants, ls: LearnState[V], q: V,
     phi_f = phi_s + ls.phi_prev
     phi_f *= 0.5 * a
     phi_f += ls.phi_f * (1.0 - a)
-    psi = xp.prepend(dq_f * (1.0 / RHO_SCALE), -phi_f)
+    # [tau_f; psi], psi = [dq_f / s_rho ; -phi_f]: one outer product updates Q and r
+    # (entries psi_i (psi_j g) and psi_i (tau_f g), the values of separate updates)
+    z = xp.prepend((tau_f, dq_f * (1.0 / RHO_SCALE)), -phi_f)
+    psi = z[1:]
     beta = c.beta
     g = 1.0 - beta
-    q_mat = xp.outer(psi, psi * g)
-    q_mat += ls.Q * beta
-    r = psi * (g * tau_f)
-    r += ls.r * beta
+    mem = xp.outer(z, z * g)
+    mem += ls.memory * beta
+    q_mat, r = mem[1:, 1:], mem[1:, 0]
     tr_q = beta * ls.tr_q + g * xp.dot(psi, psi)
     e_pred = xp.dot(psi, theta) - tau_f
     bc = c.beta_c
@@ -185,5 +198,5 @@ def composite_step(cfg: LearnConfig, c: LearnConstants, ls: LearnState[V], q: V,
             grad[0] = 0.0
         grad *= kappa
         theta = theta - grad
-    new = LearnState(q, tau_a, dq_f, tau_f, phi_s, phi_f, q_mat, r, tr_q, ep2, tf2, e_pred)
+    new = LearnState(q, tau_a, dq_f, tau_f, phi_s, phi_f, mem, tr_q, ep2, tf2, e_pred)
     return new, theta

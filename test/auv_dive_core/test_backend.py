@@ -70,15 +70,16 @@ def test_vector_helpers_agree_per_vehicle() -> None:
     n = 3
     a, b = rng.normal(size=(6, n)), rng.normal(size=(4, n))
     xb = batch(n)
-    kron, pre, pre_f = xb.kron(a, b), xb.prepend(b[0], a), xb.prepend(2.0, a)
+    kron, pre, pre_f = xb.kron(a, b), xb.prepend((b[0], b[1]), a), xb.prepend((2.0,), a)
     stacked = xb.stack([a[0], 2.0, a[1] > 0.0])          # arrays, floats and masks
-    assert kron.shape == (24, n) and pre.shape == (7, n) and stacked.shape == (3, n)
+    assert kron.shape == (24, n) and pre.shape == (8, n) and stacked.shape == (3, n)
     np.testing.assert_array_equal(pre_f[0], [2.0] * n)
     for i in range(n):
         np.testing.assert_array_equal(kron[:, i], np.kron(a[:, i], b[:, i]))
         np.testing.assert_array_equal(SCALAR.kron(a[:, i], b[:, i]), kron[:, i])
-        np.testing.assert_array_equal(SCALAR.prepend(float(b[0, i]), a[:, i]), pre[:, i])
-        np.testing.assert_array_equal(pre[:, i], np.concatenate([[b[0, i]], a[:, i]]))
+        head = (float(b[0, i]), float(b[1, i]))
+        np.testing.assert_array_equal(SCALAR.prepend(head, a[:, i]), pre[:, i])
+        np.testing.assert_array_equal(pre[:, i], np.concatenate([head, a[:, i]]))
         np.testing.assert_array_equal(
             SCALAR.stack([float(a[0, i]), 2.0, bool(a[1, i] > 0.0)]), stacked[:, i])
         assert SCALAR.entries(a[:, i], (4, 1)) == [a[4, i], a[1, i]]
