@@ -70,7 +70,8 @@ from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinConstants, K
                                               speed_schedule_params)
 from auv_dive_control.laws.learning import (EXTRA, PLANAR, RHO_SCALE, LearnConfig,
                                             LearnConstants, LearnState, composite_step,
-                                            learn_initial, regressor, regressor_names)
+                                            learn_initial, regressor, regressor_at,
+                                            regressor_names)
 from auv_dive_control.laws.spec import (ControllerParams, LawInputs, LawSpec, ParamSpec,
                                         float_param, nonnegative, positive, with_defaults)
 from auv_dive_core.backend import ArrayNamespace, V
@@ -525,8 +526,8 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
                 conf = xp.clip((s.r_hi - ratio) * c.inv_r, 0.0, 1.0)
             else:
                 conf = 0.0
-        w_ff: V = (xp.lincomb(w_phys, regressor(xp, inp.roll, o.th_c, inp.u, inp.w, o.q_c,
-                                                s.extra)) if s.desired else w_phi)
+        w_ff: V = (xp.lincomb(w_phys, regressor_at(xp, raw, o.th_c, o.q_c, s.extra))
+                   if s.desired else w_phi)
         if s.learning or s.ff_gain != 1.0:
             w_ff = w_ff * (s.ff_gain * conf)
     else:
@@ -669,7 +670,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
             w_s = scaled_weights(s, w)
             w_s_new = w_s
             if s.learning:
-                theta = xp.concat([xp.stack([rho_new * RHO_SCALE]), w_s])
+                theta = xp.prepend((rho_new * RHO_SCALE,), w_s)
                 learn, theta = composite_step(s.learn, c.learn, learn, inp.q, tau_ach, phi_s,
                                               theta, update, xp)
                 if update:
@@ -713,11 +714,12 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
         xp.logical_or(xp.logical_or(shift > s.inf_e_z, shift < -s.inf_e_z),
                       xp.abs(inp.z_d_dot) > u0 * c.sin_th),
         xp.logical_and(duty > s.inf_duty, xp.abs(e_z) > s.inf_e_z))
-    new = AdaptiveState(
-        KinState(True, o.th_c, o.th_c_dot, o.q_c, o.q_c_dot, xi_z, xi_th, xi_q,
-                 inp.z_d_ddot, tau_cmd),
+    # tuple.__new__: the same NamedTuple values without their Python-level __new__ (hot path)
+    new: AdaptiveState[V] = tuple.__new__(AdaptiveState, (
+        tuple.__new__(KinState, (True, o.th_c, o.th_c_dot, o.q_c, o.q_c_dot, xi_z, xi_th,
+                                 xi_q, inp.z_d_ddot, tau_cmd)),
         zf, nu, nu_dot, l_hat, rho_new, w_new, d_new, d1_new, u_f, fin, duty, learn, count,
-        w_report)
+        w_report))
     L1, L2, L3, L4, L5 = l_hat  # noqa: N806  (the internals' names)
     if s.planar:
         w_norm, *tracked = w_report
