@@ -78,8 +78,8 @@ class ArrayNamespace(Protocol[V]):
     def where(self, cond: V | bool, a: V | float, b: V | float, /) -> V:
         """Return ``a`` where ``cond`` else ``b`` (a float is shared by every vehicle)."""
 
-    def clip(self, x: V, lo: float, hi: float, /) -> V:
-        """Clip to ``[lo, hi]``; NaN passes through."""
+    def clip(self, x: V, lo: V | float, hi: V | float, /) -> V:
+        """Clip to ``[lo, hi]`` (``lo <= hi``, floats or per-vehicle); NaN passes through."""
 
     def minimum(self, a: V, b: V | float, /) -> V:
         """Element-wise minimum."""
@@ -90,8 +90,8 @@ class ArrayNamespace(Protocol[V]):
     def logical_and(self, a: V | bool, b: V | bool, /) -> V | bool:
         """Per-vehicle ``a and b``."""
 
-    def logical_or(self, a: V | bool, b: V | bool, /) -> V | bool:
-        """Per-vehicle ``a or b``."""
+    def logical_or(self, a: V | bool, b: V | bool, c: V | bool = False, /) -> V | bool:
+        """Per-vehicle ``a or b or c`` (two or three conditions: one call)."""
 
     def logical_not(self, a: V | bool, /) -> V | bool:
         """Per-vehicle ``not a``."""
@@ -162,7 +162,7 @@ class ScalarBackend:
 
     @staticmethod
     def clip(x: float, lo: float, hi: float) -> float:
-        """Clip ``x`` to ``[lo, hi]``; NaN passes through."""
+        """Clip ``x`` to ``[lo, hi]`` (``lo <= hi``); NaN passes through."""
         return lo if x < lo else (hi if x > hi else x)
 
     @staticmethod
@@ -181,9 +181,9 @@ class ScalarBackend:
         return True if a and b else False
 
     @staticmethod
-    def logical_or(a: Any, b: Any) -> bool:
-        """Return ``a or b`` of two conditions (a bool; no call to ``bool``)."""
-        return True if a or b else False
+    def logical_or(a: Any, b: Any, c: Any = False) -> bool:
+        """Return ``a or b or c`` of two or three conditions (a bool; no call to ``bool``)."""
+        return True if a or b or c else False
 
     # ``not a`` and ``bool(mask)`` (one vehicle: any = all = the condition), as builtins:
     # a C call costs about half of a Python one on the hot path
@@ -336,9 +336,10 @@ class ArrayBackend:
         return np.logical_and(a, b)
 
     @staticmethod
-    def logical_or(a: Any, b: Any) -> Any:
-        """Element-wise ``a or b``."""
-        return np.logical_or(a, b)
+    def logical_or(a: Any, b: Any, c: Any = False) -> Any:
+        """Element-wise ``a or b or c`` (two or three conditions)."""
+        out = np.logical_or(a, b)
+        return out if c is False else np.logical_or(out, c)
 
     @staticmethod
     def logical_not(a: Any) -> Any:
@@ -347,7 +348,7 @@ class ArrayBackend:
 
     @staticmethod
     def clip(x: Any, lo: Any, hi: Any) -> Any:
-        """Clip element-wise to ``[lo, hi]``; NaN passes through."""
+        """Clip element-wise to ``[lo, hi]`` (``lo <= hi``, floats or (n,)); NaN passes through."""
         return np.minimum(np.maximum(x, lo), hi)
 
     @staticmethod

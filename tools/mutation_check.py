@@ -122,8 +122,7 @@ FAULTS: tuple[Fault, ...] = (
           'auv_dive_control/discrete.py', 'knee = rate * tc', 'knee = rate * dt'),
     Fault('fin_aware_hold_torque_only', "'both': tracking terms held only on the torque clip, "
           'not on the fin rate/angle limit', f'{LAWS}/adaptive.py',
-          "(xp.logical_and(adapting, xp.logical_not(limited)) if mode == 'both'",
-          "(xp.logical_and(adapting, xp.logical_not(clip_sat)) if mode == 'both'"),
+          'track = xp.logical_not(limited)\n', 'track = xp.logical_not(clip_sat)\n'),
     Fault('composite_sign', 'composite-learning step uphill (theta + kappa grad)',
           f'{LAWS}/learning.py', 'theta = theta - grad\n', 'theta = theta + grad\n'),
     Fault('composite_no_forgetting', 'composite-learning memory without forgetting',
@@ -143,8 +142,8 @@ FAULTS: tuple[Fault, ...] = (
           f'{LAWS}/adaptive.py', 'if s.hold_on_clip and xp.any(o.clipped):',
           'if False and xp.any(o.clipped):'),
     Fault('bias_antiwindup_skipped', 'heave-bias anti-windup never holds (compensated on)',
-          f'{LAWS}/adaptive.py', '* change\n' + ' ' * 57 + '< 0.0))',
-          '* change\n' + ' ' * 57 + '< 1e9))'),
+          f'{LAWS}/adaptive.py', '* change\n' + ' ' * 32 + '< 0.0)',
+          '* change\n' + ' ' * 32 + '< 1e9)'),
 )
 
 

@@ -271,6 +271,7 @@ class AdaptiveSettings:
     tracked: tuple[int, ...]    # planar: position in tracked_in of each TRACKED_WEIGHTS
     tracked_in: tuple[int, ...]  # planar: regressor entries of the tracked weights
     basis: Basis | None         # scratch buffer for the paper phi (never part of the state)
+    inv_d_scale: float          # 1/bias.depth_scale (per-step constant)
     cache: dict[float, _Constants] = field(default_factory=dict, compare=False)
 
 
@@ -315,7 +316,7 @@ def settings(params: ControllerParams, xp: ArrayNamespace[Any]) -> AdaptiveSetti
                     v['learning.confidence_window'], v['rho.init'], v['w.init']),
         v['learning.period'], v['infeasible.window'], v['infeasible.duty'],
         v['infeasible.e_z'], n_w, inv, scales, tracked, tracked_in,
-        None if planar else Basis(xp.n))
+        None if planar else Basis(xp.n), 1.0 / v['bias.depth_scale'])
 
 
 class _Constants(NamedTuple):
@@ -499,14 +500,14 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
     zeta: V | float = 0.0
     d_tot: V = d_hat
     if s.d1_gamma > 0.0:                          # affine in depth: d = d0 + d1 z/scale
-        zeta = z * (1.0 / s.d_scale)
+        zeta = z * s.inv_d_scale
         d_tot = d_hat + d1 * zeta
         dd = dd + (s.d1_gamma * (v_z * zeta - s.d_alpha * d1) * zeta
-                   + d1 * z_rate * (1.0 / s.d_scale))
+                   + d1 * z_rate * s.inv_d_scale)
     kc = c.kin
     if exact and inp.frozen:     # held estimates: only d1_hat z'/scale moves theta_d0
         o = kinematics(ks, k, inp, dt, xp, e_z, s1, sig1, l1, l2, 0.0, 0.0, d_tot,
-                       d1 * z_rate * (1.0 / s.d_scale), s.d_gamma, u0, z, z_rate, kc)
+                       d1 * z_rate * s.inv_d_scale, s.d_gamma, u0, z, z_rate, kc)
     else:
         o = kinematics(ks, k, inp, dt, xp, e_z, s1, sig1, l1, l2, dl1, dl2, d_tot, dd,
                        s.d_gamma, u0, z, z_rate, kc)
@@ -545,7 +546,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
     else:
         t2 = xp.tanh(e_q * q_c_dot / s.sigma2)
         tau = tau - l4 * q_c_dot * t2
-    tau_cmd = xp.minimum(xp.maximum(tau, -tau_lim), tau_lim)
+    tau_cmd = xp.clip(tau, -tau_lim, tau_lim)
     clip_sat = tau_cmd != tau
     # 5. fins: applied torque over the next period, limitation
     meas = inp.tau_achieved
@@ -563,7 +564,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
         fp = fin_predict(xp, start, tau_cmd / fin_gain, dt, s.fin_limit, s.fin_rate, s.fin_tc)
         fin, rate_lim, ang_lim = fp.end, fp.rate_limited, fp.angle_limited
         tau_app: V = fp.mean * fin_gain
-        limited = xp.logical_or(clip_sat, xp.logical_or(rate_lim, ang_lim))
+        limited = xp.logical_or(clip_sat, rate_lim, ang_lim)
     else:
         tau_ach = meas if use_meas and meas is not None else k.tau_prev
         tau_app = tau_cmd
@@ -576,8 +577,11 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
         adapting = xp.logical_not(limited)
     else:
         adapting = True
-    track: V | bool = (xp.logical_and(adapting, xp.logical_not(limited)) if mode == 'both'
-                       else adapting)
+    track: V | bool = adapting
+    if mode == 'both':            # adapting and not limited (one call while adapting)
+        track = xp.logical_not(limited)
+        if adapting is not True:
+            track = xp.logical_and(adapting, track)
     d_new, d1_new = d_hat, d1
     rho_new = rho
     w_new = w
@@ -613,9 +617,10 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
                 cand1 = d1 + dt * s.d1_gamma * (v_z * zeta - s.d_alpha * d1)
             # anti-windup: hold while theta_d is clipped and the update pushes it further out
             change = (cand - d_hat) + ((cand1 - d1) * zeta if s.d1_gamma > 0.0 else 0.0)
-            upd = xp.logical_and(adapting, xp.logical_or(xp.logical_not(o.clipped),
-                                                         (o.theta_d0 - o.theta_d) * change
-                                                         < 0.0))
+            upd = xp.logical_or(xp.logical_not(o.clipped), (o.theta_d0 - o.theta_d) * change
+                                < 0.0)
+            if adapting is not True:
+                upd = xp.logical_and(adapting, upd)
             d_new = _pick(xp, upd, xp.clip(cand, -s.d_max, s.d_max), d_hat)
             if s.d1_gamma > 0.0:
                 d1_new = _pick(xp, upd, xp.clip(cand1, -s.d_max, s.d_max), d1)
@@ -711,8 +716,7 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
     duty: V = st.sat_duty + c.a_duty * (lim_any - st.sat_duty)
     shift = inp.z_d_shift
     infeasible = xp.logical_or(
-        xp.logical_or(xp.logical_or(shift > s.inf_e_z, shift < -s.inf_e_z),
-                      xp.abs(inp.z_d_dot) > u0 * c.sin_th),
+        xp.logical_or(shift > s.inf_e_z, shift < -s.inf_e_z, xp.abs(inp.z_d_dot) > u0 * c.sin_th),
         xp.logical_and(duty > s.inf_duty, xp.abs(e_z) > s.inf_e_z))
     # tuple.__new__: the same NamedTuple values without their Python-level __new__ (hot path)
     new: AdaptiveState[V] = tuple.__new__(AdaptiveState, (

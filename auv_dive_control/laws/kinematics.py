@@ -269,7 +269,7 @@ def kinematics(s: KinSettings, k: KinState[V], inp: LawInputs[V], dt: float,
     k1 = s.k1
     theta_d0: V = (-zd_dot + (k1 + l1) * e_z + l2 * s1 + d_hat) / u0    # (3.4) + bias
     lo, up = _bounds(s, inp, inp.z if z is None else z, u0, xp)
-    theta_d = xp.minimum(xp.maximum(theta_d0, lo), up)
+    theta_d = xp.clip(theta_d0, lo, up)
     clipped = theta_d != theta_d0
     k2 = s.k2
     if not s.filter:

@@ -109,3 +109,24 @@ def test_logical_ops_abs_and_vector_coercion() -> None:
         xb.vector(np.ones((6, 3)), 6)
     np.testing.assert_array_equal(xb.scalar(np.array([1.0, 2.0])), [1.0, 2.0])
     np.testing.assert_array_equal(xb.scalar(3), [3.0, 3.0])
+
+
+def test_three_way_or_and_per_vehicle_clip_bounds_agree() -> None:
+    """The fused primitives: ``logical_or(a, b, c)`` and ``clip`` with per-vehicle bounds."""
+    xb = batch(8)
+    bits = np.array([[(i >> j) & 1 for i in range(8)] for j in range(3)], dtype=bool)
+    out = xb.logical_or(bits[0], bits[1], bits[2])
+    np.testing.assert_array_equal(out, np.logical_or(np.logical_or(bits[0], bits[1]),
+                                                     bits[2]))
+    np.testing.assert_array_equal(xb.logical_or(bits[0], bits[1]), bits[0] | bits[1])
+    for i in range(8):
+        a, b, c = (bool(x) for x in bits[:, i])
+        assert SCALAR.logical_or(a, b, c) is bool(out[i])
+        assert SCALAR.logical_or(a, b) is (a or b)
+    x = np.array([-3.0, -1.0, 0.5, 2.0, 7.0, np.nan, -0.25, 1.5])
+    lim = np.array([1.0, 2.0, 0.25, 2.0, 5.0, 1.0, 0.5, 1.0])
+    got = xb.clip(x, -lim, lim)
+    np.testing.assert_array_equal(got, np.minimum(np.maximum(x, -lim), lim))
+    for i in range(8):
+        one = SCALAR.clip(float(x[i]), float(-lim[i]), float(lim[i]))
+        assert one == got[i] or (math.isnan(one) and math.isnan(got[i]))
