@@ -198,5 +198,7 @@ def composite_step(cfg: LearnConfig, c: LearnConstants, ls: LearnState[V], q: V,
             grad[0] = 0.0
         grad *= kappa
         theta = theta - grad
-    new = LearnState(q, tau_a, dq_f, tau_f, phi_s, phi_f, mem, tr_q, ep2, tf2, e_pred)
+    # tuple.__new__: the NamedTuple without its Python-level __new__ (every learning instant)
+    new: LearnState[V] = tuple.__new__(
+        LearnState, (q, tau_a, dq_f, tau_f, phi_s, phi_f, mem, tr_q, ep2, tf2, e_pred))
     return new, theta
