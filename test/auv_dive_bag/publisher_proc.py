@@ -17,6 +17,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -127,6 +128,11 @@ def main() -> None:
             stamp_ns = int(round(k * sim_dt * 1e9)) if sim_dt else now
             pubs[t].publish(make(t, k, stamp_ns, sim_dt or dt))
             sent[t].append([k, stamp_ns])
+    if not args.best_effort:
+        # reliable: exit only once every matched reader has acknowledged every sample (a
+        # process that exits first takes unacknowledged samples with it)
+        for pub in pubs.values():
+            pub.wait_for_all_acked(Duration(seconds=10.0))
     time.sleep(args.tail)
     with open(args.out, 'w', encoding='utf8') as f:
         json.dump({'sent': sent, 'elapsed': time.monotonic() - t0}, f)
