@@ -57,13 +57,15 @@ def regressor_names(extra: bool) -> tuple[str, ...]:
 def regressor(xp: ArrayNamespace[V], roll: V, theta: V, u: V, w: V, q: V,
               extra: bool) -> list[V]:
     """Unscaled planar regressor entries at ``(roll, theta, u, w, q)`` (order of the names)."""
-    st, ct, cp = xp.sin(theta), xp.cos(theta), xp.cos(roll)
-    out = [u, w, q, u * u, u * w, u * q, w * w, w * q, q * q, st, cp, ct, st * st, st * cp,
-           st * ct, cp * cp, cp * ct, ct * ct]
-    if extra:
-        out.append(q * xp.abs(q))
-        out.append(w * xp.abs(w))
-    return out
+    cp = xp.cos(roll)
+    return _entries(xp, u, w, u * u, u * w, w * w, cp, cp * cp,
+                    w * xp.abs(w) if extra else None, theta, q)
+
+
+#: positions of the entries that depend on neither theta nor q (what regressor_at reuses)
+_U, _W, _UU, _UW, _WW, _CP, _CPCP, _WAW = (
+    regressor_names(True).index(n)
+    for n in ('u', 'w', 'u*u', 'u*w', 'w*w', 'cphi', 'cphi*cphi', 'w|w|'))
 
 
 def regressor_at(xp: ArrayNamespace[V], raw: list[V], theta: V, q: V, extra: bool
@@ -74,13 +76,23 @@ def regressor_at(xp: ArrayNamespace[V], raw: list[V], theta: V, q: V, extra: boo
     ``raw`` is :func:`regressor` at the same roll and speeds ``u, w``: the entries that
     depend on neither ``theta`` nor ``q`` are taken from it (the same values, computed once).
     """
+    return _entries(xp, raw[_U], raw[_W], raw[_UU], raw[_UW], raw[_WW], raw[_CP], raw[_CPCP],
+                    raw[_WAW] if extra else None, theta, q)
+
+
+def _entries(xp: ArrayNamespace[V], u: V, w: V, uu: V, uw: V, ww: V, cp: V, cpcp: V,
+             waw: V | None, theta: V, q: V) -> list[V]:
+    """
+    Return the regressor (order of the names) from its speed and roll terms, theta, q.
+
+    ``waw`` = w|w| with ``basis.extra`` (then q|q| is added too), None without.
+    """
     st, ct = xp.sin(theta), xp.cos(theta)
-    u, w, cp = raw[0], raw[1], raw[10]
-    out = [u, w, q, raw[3], raw[4], u * q, raw[6], w * q, q * q, st, cp, ct, st * st,
-           st * cp, st * ct, raw[15], cp * ct, ct * ct]
-    if extra:
+    out = [u, w, q, uu, uw, u * q, ww, w * q, q * q, st, cp, ct, st * st, st * cp, st * ct,
+           cpcp, cp * ct, ct * ct]
+    if waw is not None:
         out.append(q * xp.abs(q))
-        out.append(raw[19])
+        out.append(waw)
     return out
 
 
