@@ -19,7 +19,7 @@ so nodes, bag replay and tests share it.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -193,21 +193,18 @@ def body_velocity_over_ground(eta: np.ndarray, nu: np.ndarray, z_dot: Any) -> np
     One vehicle: ``eta``, ``nu`` (6,), ``z_dot`` a float; a batch: (6, n), (6, n), (n,)
     (the same arithmetic, ``math`` against ``numpy`` elementary functions).
     """
+    sin: Callable[[Any], Any]
+    cos: Callable[[Any], Any]
     if isinstance(z_dot, float) or np.ndim(z_dot) == 0:
         # Python floats (faster than numpy scalars; the same IEEE arithmetic)
-        e, v = np.asarray(eta, dtype=float).tolist(), np.asarray(nu, dtype=float).tolist()
-        phi, theta, zd = e[3], e[4], float(z_dot)
-        ct = math.cos(theta)
-        r0, r1, r2 = -math.sin(theta), ct * math.sin(phi), ct * math.cos(phi)
-        corr = zd - (r0 * v[0] + r1 * v[1] + r2 * v[2])
-        return np.array([v[0] + r0 * corr, v[1] + r1 * corr, v[2] + r2 * corr, v[3], v[4],
-                         v[5]])
-    phi, theta, zd = eta[3], eta[4], z_dot
-    ct = np.cos(theta)
-    r0, r1, r2 = -np.sin(theta), ct * np.sin(phi), ct * np.cos(phi)
-    out = np.array(nu, dtype=float)
-    corr = zd - (r0 * out[0] + r1 * out[1] + r2 * out[2])
-    out[0] += r0 * corr
-    out[1] += r1 * corr
-    out[2] += r2 * corr
-    return out
+        e: Any = np.asarray(eta, dtype=float).tolist()
+        v: Any = np.asarray(nu, dtype=float).tolist()
+        zd, sin, cos = float(z_dot), math.sin, math.cos
+    else:
+        e, v, zd, sin, cos = eta, np.asarray(nu, dtype=float), z_dot, np.sin, np.cos
+    phi, theta = e[3], e[4]
+    ct = cos(theta)
+    r0, r1, r2 = -sin(theta), ct * sin(phi), ct * cos(phi)
+    corr = zd - (r0 * v[0] + r1 * v[1] + r2 * v[2])
+    return np.array([v[0] + r0 * corr, v[1] + r1 * corr, v[2] + r2 * corr, v[3], v[4],
+                     v[5]], dtype=float)
