@@ -66,7 +66,7 @@ from auv_dive_control.errors import ParameterError
 from auv_dive_control.laws.kinematics import (KINEMATICS_PARAMS, KinConstants, KinSettings,
                                               KinState, compensate, kin_check, kin_constants,
                                               kin_initial, kin_settings, kinematics,
-                                              period_error,
+                                              period_error, speed_schedule,
                                               speed_schedule_params)
 from auv_dive_control.laws.learning import (EXTRA, PLANAR, RHO_SCALE, LearnConfig,
                                             LearnConstants, LearnState, composite_step,
@@ -461,16 +461,16 @@ def step(s: AdaptiveSettings, st: AdaptiveState[V], inp: LawInputs[V], dt: float
     exact = ks.exact
     nu = inp.nu
     # 0. speed and authority
+    fin_gain: V | float = 1.0                      # fin moment per rad, N m/rad
+    tau_lim: V | float = ks.tau_max
+    u_f: V = st.u_f
     if s.u_measured or s.speed_authority or s.fins:
-        u_m = xp.maximum(inp.u, s.u_min)
-        u_f: V = st.u_f + c.a_u * (u_m - st.u_f) if init else u_m
-    else:
-        u_f = st.u_f
+        u_f, g_u, tau_lim = speed_schedule(xp, inp.u, u_f, init, c.a_u, s.u_min, s.fin_coeff,
+                                           s.margin, s.fin_limit, ks.tau_max,
+                                           s.speed_authority)
+        if s.fins or s.speed_authority:
+            fin_gain = g_u
     u0: V | float = u_f if s.u_measured else ks.u0
-    g_u: V = s.fin_coeff * u_f * u_f                # fin moment per rad, N m/rad
-    fin_gain: V | float = g_u if (s.fins or s.speed_authority) else 1.0
-    tau_lim: V | float = (xp.minimum(s.margin * s.fin_limit * g_u, ks.tau_max)
-                          if s.speed_authority else ks.tau_max)
     if s.planar or not init:      # eta'' estimate (paper basis): filtered backward difference
         nu_dot = st.nu_dot
     else:

@@ -48,7 +48,7 @@ from auv_dive_core.backend import ArrayNamespace, V
 
 __all__ = ['KINEMATICS_PARAMS', 'KinSettings', 'KinConstants', 'KinState', 'KinOut',
            'kin_settings', 'kin_constants', 'kin_initial', 'kinematics', 'compensate',
-           'kin_check', 'period_error']
+           'kin_check', 'period_error', 'speed_schedule_params', 'speed_schedule']
 
 # Parameters of steps 1-2 (paper, robust, backstepping); defaults are the paper's.
 KINEMATICS_PARAMS: tuple[ParamSpec, ...] = (
@@ -148,6 +148,25 @@ def speed_schedule_params(u0_source: str, authority: str) -> tuple[ParamSpec, ..
         float_param('fin.limit', math.radians(15.0), 'stern-plane angle limit', 'rad', 0.0,
                     math.pi / 2, True),
     )
+
+
+def speed_schedule(xp: ArrayNamespace[V], u: V, u_f: V, init: bool, gain: float,
+                   u_min: float, fin_coeff: float, margin: float, fin_limit: float,
+                   tau_max: float, speed_authority: bool) -> tuple[V, V, V | float]:
+    """
+    Step 0 of the speed-scheduled laws: ``(u_f, g_u, tau_lim)`` after one period.
+
+    ``u_f`` (m/s) low-passes ``max(u, u_min)`` with ``gain`` = 1 - exp(-T/u_filter_tau)
+    (starts at it when not ``init``); ``g_u = fin_coeff u_f^2`` is the fin moment per rad
+    (N m/rad); ``tau_lim = min(margin fin_limit g_u, tau_max)`` with ``speed_authority``,
+    else ``tau_max`` (N m).
+    """
+    u_m = xp.maximum(u, u_min)
+    u_new: V = u_f + gain * (u_m - u_f) if init else u_m
+    g_u: V = fin_coeff * u_new * u_new
+    tau_lim: V | float = (xp.minimum(margin * fin_limit * g_u, tau_max) if speed_authority
+                          else tau_max)
+    return u_new, g_u, tau_lim
 
 
 def kin_settings(v: Mapping[str, Any], rho0: float) -> KinSettings:

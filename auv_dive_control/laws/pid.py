@@ -26,7 +26,8 @@ from typing import Any, Generic, NamedTuple
 
 from auv_dive_control.depth_filter import DepthFilterState, depth_filter_step
 from auv_dive_control.discrete import first_order_gain
-from auv_dive_control.laws.kinematics import period_error, speed_schedule_params
+from auv_dive_control.laws.kinematics import (period_error, speed_schedule,
+                                              speed_schedule_params)
 from auv_dive_control.laws.spec import (ControllerParams, LawInputs, LawSpec, ParamSpec,
                                         float_param, nonnegative, positive)
 from auv_dive_core.backend import ArrayNamespace, V
@@ -147,8 +148,9 @@ def step(s: PidSettings, st: PidState[V], inp: LawInputs[V], dt: float,
     if dt > max_period(s) * (1.0 + 1e-9):
         raise period_error('pid', dt, max_period(s), '1.25 rho_nominal / kd_theta')
     zf, z = depth_filter_step(st.zf, inp.z, inp.z_dot, s.zf_omega, dt, s.zf_enabled)
-    u_m = xp.maximum(inp.u, s.u_min)
-    u_f: V = st.u_f + first_order_gain(dt, s.u_tau) * (u_m - st.u_f) if st.init else u_m
+    u_f, _, tau_lim = speed_schedule(xp, inp.u, st.u_f, st.init, first_order_gain(dt, s.u_tau),
+                                     s.u_min, s.fin_coeff, s.margin, s.fin_limit, s.tau_max,
+                                     s.speed_authority)
     u0: V | float = u_f if s.u_measured else s.u0
     sz: V | float = s.u_nominal / u0 if s.schedule else 1.0     # depth loop gain ~ u
     e_z = z - inp.z_d
@@ -167,8 +169,6 @@ def step(s: PidSettings, st: PidState[V], inp: LawInputs[V], dt: float,
     th_sat = theta_d != theta_raw
     e_th = inp.theta - theta_d
     tau_raw: V = -(s.kp_theta * e_th + ki_t * i_th + s.kd_theta * inp.q)
-    tau_lim: V | float = (xp.minimum(s.margin * s.fin_coeff * s.fin_limit * u_f * u_f,
-                                     s.tau_max) if s.speed_authority else s.tau_max)
     tau = xp.minimum(xp.maximum(tau_raw, -tau_lim), tau_lim)
     sat = tau != tau_raw
     if not inp.frozen:
