@@ -119,8 +119,9 @@ NODE_PARAMS = (
     NodeParam('command_timeout', 0.5, float, 'a command (torque, fins, speed) older than '
               'this (steady clock) no longer holds the actuators: neutral fins, reported '
               'on diagnostics', 0.0, 3600.0, 's', True),
-    NodeParam('duration', 0.0, float, 'simulated time to run (0 = until shut down); live: '
-              'a value at or below the current time ends the run at once', 0.0, 1e7, 's'),
+    NodeParam('duration', 0.0, float, 'simulated time at which the run ends (0 = until shut '
+              'down; following a shared clock: that clock\'s time); live: a value at or '
+              'below the current time ends the run at once', 0.0, 1e7, 's'),
     NodeParam('exit_at_end', False, bool, 'shut the node down once duration is reached'),
     NodeParam('real_time_factor', 1.0, float, 'free-running pace: simulated s per wall s; '
               'live (the pace restarts from the current period)', 0.0, 1000.0, '', True),
@@ -490,6 +491,17 @@ class SimulatorNode(Node):
     def _n_end(self, duration: float) -> int | None:
         return round(duration / self.period) if duration > 0 else None
 
+    def _periods_left(self) -> int | None:
+        """
+        Periods until ``duration`` (None: unlimited).
+
+        ``duration`` is a time on the simulated clock: a simulator following a shared clock
+        ends when that clock reaches it, whenever its episode started.
+        """
+        if self.n_end is None:
+            return None
+        return self.n_end - self._episode_t0_ns // self.period_ns - self.k
+
     def _check(self, values: dict[str, Any]) -> str | None:
         try:
             cfg = self._sim_config(values)
@@ -661,8 +673,9 @@ class SimulatorNode(Node):
         if behind > _CLOCK_JUMP:
             # A clock jump forward: integrate the gap at once, publish its last state.
             skip = behind - 1
-            if self.n_end is not None:
-                skip = max(0, min(skip, self.n_end - self.k - 1))
+            left = self._periods_left()
+            if left is not None:
+                skip = max(0, min(skip, left - 1))
             self.overruns += 1
             self._last_behind_ns = time.monotonic_ns()
             arb = self.arbiter.arbitrate(time.monotonic_ns())
@@ -800,7 +813,8 @@ class SimulatorNode(Node):
     def _on_watchdog(self) -> None:
         if self.finished:
             return
-        if self.started and self.n_end is not None and self.k >= self.n_end:
+        left = self._periods_left()
+        if self.started and left is not None and left <= 0:
             self._finish(0)      # duration lowered live to the current time or below
             return
         if self.lockstep and self._have_command:
@@ -854,7 +868,8 @@ class SimulatorNode(Node):
         self._truth_pub.publish(cv.labelled_array(
             contract.SIM_TRUTH_LABELS,
             (t, tr['f_q'], tr['b'], tr['b_inv_f_q'], tr['dfz'], tr['tau'])))
-        if self.n_end is not None and self.k >= self.n_end:
+        left = self._periods_left()
+        if left is not None and left <= 0:
             self._finish(0)
 
     def _finish(self, code: int) -> None:

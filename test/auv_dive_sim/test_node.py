@@ -619,6 +619,34 @@ def test_second_vehicle_steps_on_the_shared_clock(config_dir: Path, tmp_path: Pa
 
 
 @pytest.mark.ros
+def test_a_late_follower_ends_at_the_shared_clocks_duration(config_dir: Path, tmp_path: Path,
+                                                            ros_env: dict) -> None:
+    """duration is a time on the shared clock: a follower that joined late ends with the
+    others at that time, not duration after its own start."""
+    owner = _params(tmp_path, '    lockstep: false\n    real_time_factor: 1.0\n', 'owner.yaml',
+                    key='/**')
+    follower = _params(tmp_path, '    lockstep: false\n    publish_clock: false\n'
+                                 '    use_sim_time: true\n    duration: 10.0\n'
+                                 '    exit_at_end: true\n', 'follower.yaml', key='/**')
+    with Probe() as probe:
+        clock = probe.record('/clock', Clock, contract.QOS_CLOCK)
+        probe.record('/auv2/odom', Odometry, contract.QOS_STATE)
+        sim1 = _start(config_dir, tmp_path, ros_env, owner, ns='/auv1', log='sim1.log')
+        sim2 = None
+        try:
+            assert probe.wait_for(lambda: len(clock) > 50, 30), sim1.output()   # t > 1 s
+            sim2 = _start(config_dir, tmp_path, ros_env, follower, ns='/auv2', log='sim2.log')
+            assert sim2.wait(60) == 0, sim2.output()
+        finally:
+            assert sim1.stop() == 0, sim1.output()
+            if sim2 is not None:
+                sim2.stop()
+        stamps = _stamps(probe, '/auv2/odom')
+        assert stamps[0] >= 1 * _NS_S and stamps[-1] == 10 * _NS_S, (stamps[0], stamps[-1])
+        assert stamps == list(range(stamps[0], stamps[-1] + 1, 20 * MS))
+
+
+@pytest.mark.ros
 def test_lockstep_vehicles_share_one_time(config_dir: Path, tmp_path: Path,
                                           ros_env: dict) -> None:
     """The clock owner waits for its lockstep peer's state of each period, the peer for the
