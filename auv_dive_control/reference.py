@@ -25,6 +25,7 @@ from scipy.linalg import expm
 from auv_dive_control.discrete import first_order_gain, second_order
 from auv_dive_control.errors import ParameterError
 from auv_dive_core.backend import SCALAR, ArrayNamespace, V
+from auv_dive_core.specialise import specialise
 
 # per-period constants of the stage, once per (time constant or omega, dt): a step reuses them
 _gain = lru_cache(maxsize=32)(first_order_gain)
@@ -374,6 +375,17 @@ class ReferenceStage:
         self.config = config or StageConfig()
         self.reset()
 
+    @property
+    def config(self) -> StageConfig:
+        """The stage's parameters (setting them keeps the state)."""
+        return self._config
+
+    @config.setter
+    def config(self, config: StageConfig) -> None:
+        self._config = config
+        # stage_step for this config on the scalar backend (auv_dive_core.specialise)
+        self._step = specialise(stage_step, {0: config, 9: SCALAR})
+
     def reset(self) -> None:
         """Forget the state: the next step starts bumplessly at the measured depth."""
         self.state: StageState[float] = stage_initial(SCALAR)
@@ -381,7 +393,8 @@ class ReferenceStage:
     def step(self, ref: Reference, z: float, z_dot: float, u: float,
              dt: float) -> ShapedReference:
         """Shape ``ref`` for the state (depth m, depth rate m/s, surge m/s) over ``dt`` s."""
-        self.state, out = stage_step(self.config, self.state, ref.z_d, ref.z_d_dot,
+        out: ShapedReference
+        self.state, out = self._step(self._config, self.state, ref.z_d, ref.z_d_dot,
                                      ref.z_d_ddot, z, z_dot, u, dt, SCALAR)
         return out
 

@@ -147,6 +147,19 @@ class ScalarBackend:
 
     n: int | None = None
     name = 'scalar'
+    #: the one-line methods as expressions, for :func:`auv_dive_core.specialise.specialise`
+    #: (each the method's own return expression; ``test_backend`` checks they agree)
+    inline_templates: dict[str, str] = {
+        'where': 'lambda cond, a, b: a if cond else b',
+        'clip': 'lambda x, lo, hi: lo if x < lo else (hi if x > hi else x)',
+        'minimum': 'lambda a, b: a if a < b else b',
+        'maximum': 'lambda a, b: a if a > b else b',
+        'logical_and': 'lambda a, b: True if a and b else False',
+        'logical_or': 'lambda a, b, c=False: True if a or b or c else False',
+        'logical_not': 'lambda a: not a',
+        'any': 'lambda a: True if a else False',
+        'all': 'lambda a: True if a else False',
+    }
     tanh = staticmethod(math.tanh)
     sqrt = staticmethod(math.sqrt)
     exp = staticmethod(math.exp)

@@ -36,6 +36,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from auv_dive_core.backend import SCALAR, Backend
+from auv_dive_core.specialise import specialise
 from auv_dive_core.errors import ConfigError
 from auv_dive_core.paths import config_path
 from auv_dive_core.yaml_file import read_yaml
@@ -495,8 +496,17 @@ class Remus100Model:
         return _rhs(x, u, params.constants, xp.sin, xp.cos)
 
     def rhs(self, params: Any, xp: Backend) -> tuple[Rhs, Any]:
-        """Return ``(f, c)`` with ``f(x, u, c)`` = :meth:`derivative` (no wrapper call)."""
-        return (_rhs if xp is SCALAR else _rhs_numpy), params.constants
+        """
+        Return ``(f, c)`` with ``f(x, u, c)`` = :meth:`derivative` (no wrapper call).
+
+        One vehicle: ``f`` is :func:`_rhs` specialised for these coefficients, the terms
+        of the vehicle's zero coefficients (neutral buoyancy, ``xg = yg = 0``, the zero
+        entries of M^-1) left out: the same values up to the sign of a zero.
+        """
+        c = params.constants
+        if xp is not SCALAR:
+            return _rhs_numpy, c
+        return specialise(_rhs, {2: c}, zero_products=True), c
 
     def surge_through_water(self, x: Sequence[Any], current: Sequence[Any] | None,
                             xp: Backend = SCALAR) -> Any:

@@ -23,6 +23,7 @@ from auv_dive_control.laws.spec import ControllerParams, LawInputs, LawSpec
 from auv_dive_control.reference import Reference, ShapedReference
 from auv_dive_control.state import VehicleState
 from auv_dive_core.backend import SCALAR, ArrayBackend, ArrayNamespace, batch
+from auv_dive_core.specialise import specialise
 
 __all__ = ['Controller', 'ControllerSnapshot', 'ScalarController', 'BatchController',
            'make_controller', 'make_batch_controller', 'update_params']
@@ -80,8 +81,18 @@ class _Facade:
         self._xp = xp
         self._frozen = False
         self.params = params
-        self._settings = spec.settings(params, xp)
+        self._bind(spec.settings(params, xp))
         self.reset()
+
+    def _bind(self, settings: Any) -> None:
+        """Take new settings, and the law's step specialised for them and the backend.
+
+        ``auv_dive_core.specialise``: the same step, its branches on settings resolved and
+        the scalar backend's one-line calls inlined (the same results, bit for bit).
+        """
+        self._settings = settings
+        # LawSpec.step(settings, state, inputs, dt, xp): positions 0 and 4 are fixed
+        self._step = specialise(self.spec.step, {0: settings, 4: self._xp})
 
     @property
     def max_period(self) -> float:
@@ -116,7 +127,7 @@ class _Facade:
         settings = self.spec.settings(params, self._xp)
         if self.spec.retune is not None:
             self._state = self.spec.retune(settings, self._state, self._xp)
-        self._settings = settings
+        self._bind(settings)
         self.params = params
 
     def get_state(self) -> ControllerSnapshot[Any]:
@@ -181,8 +192,8 @@ class ScalarController(_Facade):
         inputs: LawInputs[float] = tuple.__new__(LawInputs, (
             el[2], el[3], el[4], nl[0], nl[2], nl[4], z_dot, nu, z_d, z_d_dot, z_d_ddot,
             None if ach is None else float(ach), self._frozen, z_min, z_max, shift))
-        self._state, tau, self._last = self.spec.step(self._settings, self._state, inputs, dt,
-                                                      SCALAR)
+        self._state, tau, self._last = self._step(self._settings, self._state, inputs, dt,
+                                                  SCALAR)
         return float(tau)
 
     def internals(self) -> np.ndarray:
@@ -243,8 +254,8 @@ class BatchController(_Facade):
         else:
             inputs = LawInputs(eta[2], eta[3], eta[4], nu[0], nu[2], nu[4], z_dot, nu, z_d,
                                z_d_dot, z_d_ddot, ach, self._frozen)
-        self._state, tau, self._last = self.spec.step(self._settings, self._state, inputs, dt,
-                                                      xp)
+        self._state, tau, self._last = self._step(self._settings, self._state, inputs, dt,
+                                                  xp)
         return np.array(np.broadcast_to(tau, (n,)), dtype=float)
 
     def internals(self) -> np.ndarray:

@@ -221,3 +221,44 @@ def test_batch_reset_and_snapshot() -> None:
     np.testing.assert_allclose(batch.state.W_hat * scales, 0.02, rtol=1e-15)
     np.testing.assert_array_equal(
         first, [batch.step(eta, nu, z_dot + 0.01 * k, ref(0.02 * k), 0.02) for k in range(30)])
+
+
+# the shipped laws and the option branches of the adaptive law
+SPECIALISED = [
+    ('robust', {}), ('paper', {}), ('backstepping', {}), ('pid', {}),
+    ('robust', {'saturation_adaptation': 'compensate', 'derivatives': 'nominal'}),
+    ('robust', {'saturation_adaptation': 'freeze', 'discretisation': 'euler',
+                'filter.rate_feedforward': False}),
+    ('robust', {'gain_term': 'L4', 'projection': False, 'w.init': 0.01,
+                'actuator_model': 'ideal', 'u0_source': 'param', 'authority': 'fixed'}),
+    ('robust', {'learning.enabled': False, 'learning.feedforward': 'state',
+                'bias.depth_gamma': 0.0, 'z_filter.enabled': False}),
+    ('paper', {'bias.gamma': 0.2, 'z_filter.enabled': True, 'adapt.leakage_sign': 1}),
+    ('pid', {'feedforward': False, 'ki_z': 0.0}),
+]
+
+
+@pytest.mark.parametrize('law, changes', SPECIALISED)
+def test_the_specialised_step_is_the_step_bit_for_bit(law: str, changes: dict) -> None:
+    """The facade runs the law's step specialised for its settings: the same numbers."""
+    fast = make_controller(validate({'law': law, **changes}))
+    plain = make_controller(validate({'law': law, **changes}))
+    plain._step = plain.spec.step                 # the step as written
+    assert fast._step is not fast.spec.step       # (the facade did specialise it)
+    walk = _walk(600, seed=4)
+    for k, (state, ref) in enumerate(walk):
+        if k == 300:
+            fast.freeze(True)
+            plain.freeze(True)
+        if k == 400:
+            fast.freeze(False)
+            plain.freeze(False)
+        a, b = fast.step(state, ref, 0.02), plain.step(state, ref, 0.02)
+        assert repr(a) == repr(b), k
+        assert fast.internals().tobytes() == plain.internals().tobytes(), k
+    # a live update re-specialises for the new settings
+    update_params(fast, {'k3' if law != 'pid' else 'kp_z': 3.0})
+    update_params(plain, {'k3' if law != 'pid' else 'kp_z': 3.0})
+    plain._step = plain.spec.step
+    for state, ref in walk[:50]:
+        assert repr(fast.step(state, ref, 0.02)) == repr(plain.step(state, ref, 0.02))
