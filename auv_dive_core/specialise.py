@@ -7,9 +7,14 @@ functions. ``specialise(step, {'s': settings, 'xp': SCALAR})`` returns a functio
 the same signature and the same results, bit for bit, generated from the same source, in
 which
 
-* an attribute of a bound value that is a plain constant (``bool``, ``int``, ``float``,
-  ``str``, ``None`` or a tuple of those) is a literal, and so is a local name assigned
-  once, at the top of the body, from such an attribute (``exact = ks.exact``);
+* an attribute of a bound value that is a plain constant (``bool``, ``int``, ``str``,
+  ``None`` or a tuple of those) is a literal, and so is a local name assigned once, at
+  the top of the body, from such an attribute (``exact = ks.exact``);
+* a ``float`` attribute (a gain) decides the tests it appears in (``if s.d_gamma > 0.0``),
+  arithmetic of gains and literals (``-k1``, ``0.5 * g``) is computed once, and what is
+  left is a literal whose value each instance puts into its own copy of the code: the
+  compiled code holds for every value that decides those tests the same way, so a new
+  gain reuses it (no compile; a live parameter update takes under a millisecond);
 * an expression over literals is evaluated (``not``, ``and``/``or``, comparisons,
   arithmetic) and an ``if`` with a literal test keeps only the branch it takes;
 * any other attribute of a bound value (an array, a dict, a method) is a closure variable;
@@ -23,7 +28,8 @@ Contract: a bound value and everything reachable from it through attributes must
 change while the specialised function is in use (frozen dataclasses, NamedTuples, the
 backends); build a new one after a change. The generated code keeps the source's file
 name and line numbers, so tracebacks and coverage point at the original lines. Compiled
-code is cached per function and reused whenever the constants it folded are the same.
+code is cached per function and reused whenever what it relied on (the literals it
+folded, the outcome of the tests it decided) holds for the new values.
 """
 from __future__ import annotations
 
@@ -32,9 +38,10 @@ import ast
 import copy
 import inspect
 import operator
+import struct
 import textwrap
 import types
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 __all__ = ['specialise', 'SPECIALISE_PACKAGES']
@@ -56,7 +63,7 @@ _CMPOPS: dict[type, Callable[[Any, Any], Any]] = {
     ast.IsNot: operator.is_not, ast.In: lambda a, b: a in b,
     ast.NotIn: lambda a, b: a not in b}
 
-Path = tuple[str, ...]
+Path = tuple[str | int, ...]     # a bound parameter, then attribute names or tuple indices
 
 
 def _simple(v: Any) -> bool:
@@ -88,48 +95,74 @@ class _Unresolved(Exception):
 
 def _resolve(roots: Mapping[str, Any], path: Path) -> Any:
     try:
-        v = roots[path[0]]
-        for name in path[1:]:
-            v = getattr(v, name)
-    except (KeyError, AttributeError) as exc:
+        v = roots[path[0]]                      # type: ignore[index]
+        for step in path[1:]:
+            v = v[step] if isinstance(step, int) else getattr(v, step)
+    except (KeyError, AttributeError, IndexError, TypeError) as exc:
         raise _Unresolved(path) from exc
     return v
 
 
-def _fingerprint(v: Any) -> tuple[str, Any]:
-    return ('c', v) if _simple(v) else ('t', type(v))
+def _has_float(v: Any) -> bool:
+    return type(v) is float or (type(v) is tuple and any(_has_float(x) for x in v))
 
 
-def _same_print(a: tuple[str, Any], b: tuple[str, Any]) -> bool:
-    if a[0] != b[0]:
+#: a value computed from the bound values: ('p', path) one of them, ('v', x) a literal,
+#: ('b', op, a, b) and ('u', op, a) binary and unary -/+ arithmetic of such
+Expr = tuple[Any, ...]
+
+#: what generated code relies on: ('value', e, v) the exact value of Expr e, ('type', e, t)
+#: its type, ('test', operands, ops, outcome) the outcome of a comparison (ops) or of a
+#: truth test (ops None) over Exprs
+Dep = tuple[Any, ...]
+
+
+def _eval(e: Expr, roots: Mapping[str, Any]) -> Any:
+    """Return the value of an Expr for the bound values ``roots``."""
+    kind = e[0]
+    if kind == 'p':
+        return _resolve(roots, e[1])
+    if kind == 'v':
+        return e[1]
+    if kind == 'b':
+        return _BINOPS[e[1]](_eval(e[2], roots), _eval(e[3], roots))
+    return -_eval(e[2], roots) if e[1] is ast.USub else +_eval(e[2], roots)
+
+
+def _holds(dep: Dep, roots: Mapping[str, Any]) -> bool:
+    """Tell whether ``dep`` holds for the bound values ``roots``."""
+    try:
+        if dep[0] == 'value':
+            return _same(_eval(dep[1], roots), dep[2])
+        if dep[0] == 'type':
+            return type(_eval(dep[1], roots)) is dep[2]
+        _, operands, ops, outcome = dep
+        values = [_eval(x, roots) for x in operands]
+        if ops is None:
+            return bool(values[0]) is outcome
+        return all(_CMPOPS[op](a, b) for op, a, b in zip(ops, values, values[1:])) is outcome
+    except (_Unresolved, TypeError, ValueError, ArithmeticError):
         return False
-    return _same(a[1], b[1]) if a[0] == 'c' else a[1] is b[1]
 
 
 class _Compiled:
     """Compiled maker of one specialisation and what it depends on."""
 
-    def __init__(self, maker: Callable[..., Any], deps: list[tuple[Path, tuple[str, Any]]],
+    def __init__(self, maker: Callable[..., Any], deps: list[Dep],
                  callees: list[tuple[str, Any]], closure: list[tuple[str, Any]],
-                 scope: Mapping[str, Any]) -> None:
+                 markers: list[Expr], scope: Mapping[str, Any]) -> None:
         self.maker = maker
-        self.deps = deps          # (path, fingerprint) the generated code relies on
+        self.deps = deps          # what the generated code relies on (see Dep)
         self.callees = callees    # (global name, function) specialised at a call site
         self.closure = closure    # ('path', Path) | ('call', (fn, bindings)) | ('value', v)
+        self.markers = markers    # the Expr of each marker literal, by index
         self.scope = scope        # the function's module globals
 
     def matches(self, roots: Mapping[str, Any]) -> bool:
         for name, target in self.callees:
             if self.scope.get(name) is not target:
                 return False
-        for path, printed in self.deps:
-            try:
-                v = _resolve(roots, path)
-            except _Unresolved:
-                return False
-            if not _same_print(printed, _fingerprint(v)):
-                return False
-        return True
+        return all(_holds(dep, roots) for dep in self.deps)
 
 
 _CACHE: dict[Any, list[_Compiled]] = {}
@@ -185,16 +218,22 @@ def _instantiate(entry: _Compiled, roots: Mapping[str, Any], depth: int) -> Call
             values.append(_resolve(roots, what))
         elif kind == 'value':
             values.append(what)
+        elif kind == 'expr':
+            values.append(_eval(what, roots))
         else:
             callee, binding = what
             values.append(specialise(callee, {p: _binding_value(roots, b)
                                               for p, b in binding.items()}, False, depth + 1))
     out: Callable[..., Any] = entry.maker(*values)
+    if entry.markers:
+        out.__code__ = _with_values(out.__code__, [_eval(e, roots) for e in entry.markers])
     return out
 
 
 def _binding_value(roots: Mapping[str, Any], b: tuple[str, Any]) -> Any:
-    return _resolve(roots, b[1]) if b[0] == 'path' else b[1]
+    if b[0] == 'path':
+        return _resolve(roots, b[1])
+    return _eval(b[1], roots) if b[0] == 'expr' else b[1]
 
 
 class _CannotSpecialise(Exception):
@@ -253,7 +292,7 @@ def _compile(fn: types.FunctionType, roots: Mapping[str, Any], depth: int,
                 fdef.args.vararg, fdef.args.kwarg]:
         if arg is not None:
             arg.annotation = None
-    fdef.body = folder.statements(fdef.body)
+    fdef.body = [_Untag(folder).visit(x) for x in folder.statements(fdef.body)]
     # defaults are evaluated once, by the original def: keep its values
     fdef.args.defaults = [folder.closure_value(v, fdef) for v in (fn.__defaults__ or ())]
     kw = fn.__kwdefaults__ or {}
@@ -283,8 +322,9 @@ def _compile(fn: types.FunctionType, roots: Mapping[str, Any], depth: int,
         out.__wrapped__ = fn
         return out  # type: ignore[no-any-return]
 
+    markers = sorted(folder.markers, key=lambda e: _marker_index(folder.markers[e]) or 0)
     return _Compiled(maker_fn, folder.deps, folder.callees,
-                     [kind for _, kind in folder.closure], fn.__globals__)
+                     [kind for _, kind in folder.closure], markers, fn.__globals__)
 
 
 def _module_imports(fn: types.FunctionType) -> list[ast.stmt]:
@@ -347,9 +387,10 @@ class _Folder(ast.NodeTransformer):
         self.counts = counts
         self.depth = depth
         self.paths: dict[str, Path] = {n: (n,) for n in roots}   # names of bound objects
-        self.consts: dict[str, Any] = {}                          # names folded to literals
+        self.consts: dict[str, tuple[Any, Path | None]] = {}      # names folded: (value, path)
         self.drop: set[int] = set()                               # statements removed
-        self.deps: list[tuple[Path, tuple[str, Any]]] = []
+        self.deps: list[Dep] = []
+        self.markers: dict[Expr, float] = {}                      # bound floats left in code
         self.callees: list[tuple[str, Any]] = []
         self.closure: list[tuple[str, tuple[str, Any]]] = []      # (name, kind)
         self._closure_names: dict[Any, str] = {}
@@ -358,7 +399,33 @@ class _Folder(ast.NodeTransformer):
 
     # -- bookkeeping --------------------------------------------------------------
     def _dep(self, path: Path, value: Any) -> None:
-        self.deps.append((path, _fingerprint(value)))
+        """Rely on ``value`` at ``path``: exactly if simple, else on its type."""
+        self.deps.append(('value', ('p', path), value) if _simple(value) else
+                         ('type', ('p', path), type(value)))
+
+    def _constant(self, value: Any, path: Path | None, where: ast.AST) -> ast.expr:
+        """Return the literal of a bound value: a float carries its path (see _Untag)."""
+        node = _literal(value, where)
+        if path is not None:
+            if type(value) is float:
+                node.sp_expr = ('p', path)        # type: ignore[attr-defined]
+            else:
+                self._dep(path, value)
+        return node
+
+    def _tests(self, nodes: Sequence[ast.expr], ops: Sequence[type] | None,
+               outcome: bool) -> None:
+        """Rely on a test over literals (some carrying a path) deciding ``outcome``."""
+        if any(_tagged(n) for n in nodes):
+            operands = tuple(_expr(n) for n in nodes)
+            self.deps.append(('test', operands, None if ops is None else tuple(ops),
+                              outcome))
+
+    def _truth_of(self, node: ast.Constant) -> bool:
+        """Return a literal's truth value, relied on."""
+        outcome = bool(node.value)
+        self._tests([node], None, outcome)
+        return outcome
 
     def _closure_var(self, key: Any, kind: tuple[str, Any]) -> str:
         name = self._closure_names.get(key)
@@ -408,29 +475,30 @@ class _Folder(ast.NodeTransformer):
                 except _Unresolved:
                     continue
             elif isinstance(value, ast.Name) and value.id in self.consts:
-                v = self.consts[value.id]      # unpacking a folded tuple
+                v, path = self.consts[value.id]      # unpacking a folded tuple
             else:
                 continue
             if isinstance(target, ast.Name):
                 if self.counts.get(target.id, 0) != 1:
                     continue
-                if path is not None:
-                    self._dep(path, v)
-                if _simple(v):
-                    self.consts[target.id] = v
+                if _simple(v) and (type(v) is float or not _has_float(v)):
+                    self.consts[target.id] = (v, path)
+                    if path is not None and type(v) is not float:
+                        self._dep(path, v)
                     self.drop.add(id(stmt))
-                elif path is not None:
+                elif path is not None and not _simple(v):
+                    self._dep(path, v)
                     self.paths[target.id] = path
-            elif (isinstance(target, ast.Tuple) and type(v) is tuple
+            elif (isinstance(target, ast.Tuple) and type(v) is tuple and _simple(v)
                   and len(v) == len(target.elts)
                   and all(isinstance(e, ast.Name) and self.counts.get(e.id, 0) == 1
                           for e in target.elts)):
-                if path is not None:
-                    self._dep(path, v)
-                if _simple(v):
-                    for e, x in zip(target.elts, v):
-                        self.consts[e.id] = x          # type: ignore[attr-defined]
-                    self.drop.add(id(stmt))
+                for i, (e, x) in enumerate(zip(target.elts, v)):
+                    sub = None if path is None else path + (i,)
+                    self.consts[e.id] = (x, sub)          # type: ignore[attr-defined]
+                    if sub is not None and type(x) is not float:
+                        self._dep(sub, x)
+                self.drop.add(id(stmt))
 
     # -- statements -----------------------------------------------------------------
     def statements(self, body: list[ast.stmt]) -> list[ast.stmt]:
@@ -454,7 +522,7 @@ class _Folder(ast.NodeTransformer):
     def visit_If(self, node: ast.If) -> Any:
         test = _truth(self.visit(node.test))
         if isinstance(test, ast.Constant):
-            return self.statements(node.body if test.value else node.orelse)
+            return self.statements(node.body if self._truth_of(test) else node.orelse)
         node.test = test
         node.body = self._block(node.body, node)
         node.orelse = self.statements(node.orelse)
@@ -462,7 +530,7 @@ class _Folder(ast.NodeTransformer):
 
     def visit_While(self, node: ast.While) -> Any:
         node.test = self.visit(node.test)
-        if isinstance(node.test, ast.Constant) and not node.test.value:
+        if isinstance(node.test, ast.Constant) and not self._truth_of(node.test):
             return self.statements(node.orelse)
         node.body = self._block(node.body, node)
         node.orelse = self.statements(node.orelse)
@@ -505,7 +573,11 @@ class _Folder(ast.NodeTransformer):
     # -- expressions ----------------------------------------------------------------
     def visit_Name(self, node: ast.Name) -> Any:
         if isinstance(node.ctx, ast.Load) and node.id in self.consts:
-            return _literal(self.consts[node.id], node)
+            value, path = self.consts[node.id]
+            out = _literal(value, node)           # (its dependency taken at the alias)
+            if path is not None and type(value) is float:
+                out.sp_expr = ('p', path)         # type: ignore[attr-defined]
+            return out
         return node
 
     def visit_Attribute(self, node: ast.Attribute) -> Any:
@@ -516,17 +588,17 @@ class _Folder(ast.NodeTransformer):
                     v = _resolve(self.roots, path)
                 except _Unresolved:
                     return self.generic_visit(node)
+                if type(v) is float or (_simple(v) and not _has_float(v)):
+                    return self._constant(v, path, node)
                 self._dep(path, v)
-                if _simple(v):
-                    return _literal(v, node)
                 name = self._closure_var(('path', path), ('path', path))
                 return ast.copy_location(ast.Name(name, ast.Load()), node)
         return self.generic_visit(node)
 
     def visit_Tuple(self, node: ast.Tuple) -> Any:
         node = self.generic_visit(node)   # type: ignore[assignment]
-        if isinstance(node.ctx, ast.Load) and all(isinstance(e, ast.Constant)
-                                                  for e in node.elts):
+        if isinstance(node.ctx, ast.Load) and all(isinstance(e, ast.Constant) and not
+                                                  _tagged(e) for e in node.elts):
             return _literal(tuple(e.value for e in node.elts), node)  # type: ignore[attr-defined]
         return node
 
@@ -534,9 +606,16 @@ class _Folder(ast.NodeTransformer):
         node.operand = self.visit(node.operand)
         if isinstance(node.operand, ast.Constant):
             v: Any = node.operand.value
+            if isinstance(node.op, ast.Not):
+                return _literal(not self._truth_of(node.operand), node)
+            if _tagged(node.operand):             # -k of a gain k: computed once
+                if isinstance(node.op, (ast.USub, ast.UAdd)):
+                    out = _literal(-v if isinstance(node.op, ast.USub) else +v, node)
+                    out.sp_expr = ('u', type(node.op), _expr(node.operand))  # type: ignore
+                    return out
+                node.operand = self._variable(node.operand)
+                return node
             try:
-                if isinstance(node.op, ast.Not):
-                    return _literal(not v, node)
                 if isinstance(node.op, ast.USub):
                     return _literal(-v, node)
                 if isinstance(node.op, ast.UAdd):
@@ -549,15 +628,31 @@ class _Folder(ast.NodeTransformer):
         node.left, node.right = self.visit(node.left), self.visit(node.right)
         if self.zero_products:
             left, right = node.left, node.right
-            if isinstance(node.op, ast.Mult) and ((_zero(left) and _pure(right))
-                                                  or (_zero(right) and _pure(left))):
+            if isinstance(node.op, ast.Mult) and ((_pure(right) and self._zero(left))
+                                                  or (_pure(left) and self._zero(right))):
                 return _literal(0.0, node)
-            if isinstance(node.op, (ast.Add, ast.Sub)) and _zero(right) and _pure(right):
+            if isinstance(node.op, (ast.Add, ast.Sub)) and _pure(right) and self._zero(right):
                 return left
-            if isinstance(node.op, ast.Add) and _zero(left):
+            if isinstance(node.op, ast.Add) and self._zero(left):
                 return right
-            if isinstance(node.op, ast.Sub) and _zero(left):
+            if isinstance(node.op, ast.Sub) and self._zero(left):
                 return ast.copy_location(ast.UnaryOp(ast.USub(), right), node)
+        if (isinstance(node.left, ast.Constant) and isinstance(node.right, ast.Constant)
+                and (_tagged(node.left) or _tagged(node.right))):
+            op = _BINOPS.get(type(node.op))
+            a, b = node.left.value, node.right.value
+            try:
+                if op is None or type(a) not in (int, float) or type(b) not in (int, float):
+                    raise TypeError
+                v = op(a, b)
+            except (ArithmeticError, TypeError, ValueError):
+                # as written, evaluated when it runs (a literal would be folded by Python)
+                node.left, node.right = self._variable(node.left), self._variable(node.right)
+                return node
+            out = _literal(v, node)               # a gain times a literal: computed once
+            out.sp_expr = ('b', type(node.op), _expr(node.left),  # type: ignore[attr-defined]
+                           _expr(node.right))
+            return out
         op = _BINOPS.get(type(node.op))
         if op is not None and isinstance(node.left, ast.Constant) \
                 and isinstance(node.right, ast.Constant):
@@ -580,6 +675,7 @@ class _Folder(ast.NodeTransformer):
                              for op, a, b in zip(node.ops, values, values[1:]))
             except (TypeError, KeyError):
                 return node
+            self._tests(operands, [type(op) for op in node.ops], result)
             return _literal(result, node)
         return node
 
@@ -590,7 +686,8 @@ class _Folder(ast.NodeTransformer):
         for i, v in enumerate(values):
             last = i == len(values) - 1
             if isinstance(v, ast.Constant):
-                stops = (not v.value) if is_and else bool(v.value)
+                truth = self._truth_of(v)
+                stops = (not truth) if is_and else truth
                 if stops:          # the operator returns this operand: the rest is dead
                     kept.append(v)
                     break
@@ -608,10 +705,27 @@ class _Folder(ast.NodeTransformer):
     def visit_IfExp(self, node: ast.IfExp) -> Any:
         test = self.visit(node.test)
         if isinstance(test, ast.Constant):
-            return self.visit(node.body if test.value else node.orelse)
+            return self.visit(node.body if self._truth_of(test) else node.orelse)
         node.test = test
         node.body, node.orelse = self.visit(node.body), self.visit(node.orelse)
         return node
+
+    def _variable(self, node: ast.expr) -> ast.expr:
+        """Return a bound float as a closure variable (an expression Python cannot fold)."""
+        e = getattr(node, 'sp_expr', None)
+        if e is None:
+            return node
+        self.deps.append(('type', e, type(node.value)))    # type: ignore[attr-defined]
+        kind = ('path', e[1]) if e[0] == 'p' else ('expr', e)
+        return ast.copy_location(ast.Name(self._closure_var(kind, kind), ast.Load()), node)
+
+    def _zero(self, node: ast.expr) -> bool:
+        """Tell a literal float zero (either sign), relied on when it is a bound float."""
+        if not (isinstance(node, ast.Constant) and type(node.value) is float):
+            return False
+        zero = node.value == 0.0
+        self._tests([node, ast.Constant(0.0)], [ast.Eq], zero)
+        return zero
 
     def visit_Call(self, node: ast.Call) -> Any:
         func = node.func
@@ -664,7 +778,7 @@ class _Folder(ast.NodeTransformer):
         given = dict(zip(names, args))
         for name, default in zip(names[len(names) - len(defaults):], defaults):
             given.setdefault(name, default)
-        self.deps.append((owner_path, ('t', type(owner))))
+        self.deps.append(('type', ('p', owner_path), type(owner)))
         expr = _Substitute(given).visit(copy.deepcopy(lam.body))
         for sub in ast.walk(expr):
             ast.copy_location(sub, node)
@@ -686,7 +800,10 @@ class _Folder(ast.NodeTransformer):
         for arg, param in zip(node.args, sig_params):
             if param.kind not in (param.POSITIONAL_ONLY, param.POSITIONAL_OR_KEYWORD):
                 break
-            if isinstance(arg, ast.Constant) and _simple(arg.value):
+            if _tagged(arg):
+                e = _expr(arg)
+                binding[param.name] = ('path', e[1]) if e[0] == 'p' else ('expr', e)
+            elif isinstance(arg, ast.Constant) and _simple(arg.value):
                 binding[param.name] = ('const', arg.value)
             elif isinstance(arg, ast.Name) and arg.id in self.paths:
                 binding[param.name] = ('path', self.paths[arg.id])
@@ -700,8 +817,9 @@ class _Folder(ast.NodeTransformer):
             (p, b[0], b[1] if b[0] == 'path' else (type(b[1]), repr(b[1])))
             for p, b in binding.items())))
         for b in binding.values():
-            if b[0] == 'path':
-                self._dep(b[1], _resolve(self.roots, b[1]))
+            if b[0] in ('path', 'expr'):   # the callee relies on the value itself, if at all
+                e = ('p', b[1]) if b[0] == 'path' else b[1]
+                self.deps.append(('type', e, type(_eval(e, self.roots))))
         self.callees.append((func.id, target))
         name = self._closure_var(key, ('call', (target, binding)))
         return ast.copy_location(ast.Name(name, ast.Load()), func)
@@ -753,9 +871,71 @@ def _pure(node: ast.expr) -> bool:
     return False
 
 
-def _zero(node: ast.expr) -> bool:
-    """Tell a literal float zero (either sign)."""
-    return isinstance(node, ast.Constant) and type(node.value) is float and node.value == 0.0
+def _tagged(node: ast.AST) -> bool:
+    """Tell a literal that stands for a bound float or + - * of them (it carries its Expr)."""
+    return getattr(node, 'sp_expr', None) is not None
+
+
+def _expr(node: ast.expr) -> Expr:
+    """Return the Expr of a literal: its own, or the literal's value."""
+    e: Expr | None = getattr(node, 'sp_expr', None)
+    return e if e is not None else ('v', node.value)  # type: ignore[attr-defined]
+
+
+class _Untag(ast.NodeTransformer):
+    """
+    Make every bound float left in the code a marker literal (any value will do).
+
+    A marker is a NaN with its own payload; each instance of the compiled code gets its
+    values in place of the markers (``code.replace(co_consts=...)``): literal loads, no
+    compile per value.
+    """
+
+    def __init__(self, folder: _Folder) -> None:
+        self.folder = folder
+
+    def visit_Constant(self, node: ast.Constant) -> Any:
+        e = getattr(node, 'sp_expr', None)
+        if e is None:
+            return node
+        f = self.folder
+        f.deps.append(('type', e, type(node.value)))
+        marker = f.markers.get(e)
+        if marker is None:
+            marker = _marker(len(f.markers))
+            f.markers[e] = marker
+        return ast.copy_location(ast.Constant(marker), node)
+
+
+_MARKER_BITS = 0x7FF8_A5A5_0000_0000      # quiet NaN, payload tag 0xA5A5 and an index
+
+
+def _marker(i: int) -> float:
+    out: float = struct.unpack('<d', struct.pack('<Q', _MARKER_BITS | i))[0]
+    return out
+
+
+def _marker_index(v: Any) -> int | None:
+    if type(v) is not float or v == v:
+        return None
+    bits: int = struct.unpack('<Q', struct.pack('<d', v))[0]
+    return bits & 0xFFFF_FFFF if bits & ~0xFFFF_FFFF == _MARKER_BITS else None
+
+
+def _with_values(code: types.CodeType, values: Sequence[float]) -> types.CodeType:
+    """Return ``code`` (and its nested code) with marker ``i`` replaced by ``values[i]``."""
+    def put(c: Any) -> Any:
+        i = _marker_index(c)
+        if i is not None:
+            return values[i]
+        if type(c) is tuple:
+            return tuple(put(x) for x in c)
+        if type(c) is frozenset:
+            return frozenset(put(x) for x in c)
+        if isinstance(c, types.CodeType):
+            return _with_values(c, values)
+        return c
+    return code.replace(co_consts=tuple(put(c) for c in code.co_consts))
 
 
 def _small(node: ast.expr) -> bool:

@@ -16,7 +16,8 @@ import time
 import numpy as np
 
 from auv_dive_control.basis import Basis, phi_reference
-from auv_dive_control.laws import law_names, make_batch_controller, make_controller
+from auv_dive_control.laws import (law_names, make_batch_controller, make_controller,
+                                   update_params)
 from auv_dive_control.reference import SinusoidReference
 from auv_dive_sim.plant import ActuatorCommand
 from auv_dive_sim.scenario import (ScenarioConfig, make_plant, measurement_to_state,
@@ -50,6 +51,23 @@ def bench_steps(states: list, repeats: int = 3) -> None:
             best_cpu = min(best_cpu, (time.process_time() - c0) / len(states))
         print(f'step  {law:<13} {best * 1e6:7.1f} us/step wall, {best_cpu * 1e6:7.1f} us CPU '
               f'(best of {repeats} x {len(states)} steps)')
+
+
+def bench_specialise(repeats: int = 20) -> None:
+    """Cost of building a law (its step specialised) and of a live gain update."""
+    t0 = time.perf_counter()
+    c = make_controller({'law': 'robust'})
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    make_controller({'law': 'robust'})
+    again = time.perf_counter() - t0
+    best = float('inf')
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        update_params(c, {'k3': 10.0 + i})
+        best = min(best, time.perf_counter() - t0)
+    print(f'specialise robust: first build {first * 1e3:6.1f} ms, another {again * 1e3:5.2f} ms, '
+          f'live gain update {best * 1e3:5.2f} ms (best of {repeats})')
 
 
 def bench_batch(n: int = 64, steps: int = 500, repeats: int = 3) -> None:
@@ -104,6 +122,7 @@ def bench_closed_loop(duration: float = 60.0) -> None:
 
 
 def main() -> None:
+    bench_specialise()
     states = _states(3000)
     bench_steps(states)
     bench_batch()

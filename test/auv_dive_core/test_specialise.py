@@ -56,6 +56,13 @@ def toy(s: Settings, x: float, xp: Any) -> tuple[float, float]:
     return w, xp.logical_or(y > 1.0, not inner.on)
 
 
+def divide(s: Settings, x: float) -> float:
+    """A division by a gain on one branch only."""
+    if x > 0.0:
+        return x / s.k * (1.0 / s.k)
+    return 0.0
+
+
 def raising(s: Settings, x: float) -> float:
     """Raises on a known line when x < 0."""
     if s.mode == 'double':
@@ -100,16 +107,29 @@ def test_branches_on_settings_are_gone(callee_packages: None) -> None:
     assert 'double' not in fast.__code__.co_consts
 
 
-def test_equal_settings_reuse_the_compiled_code(callee_packages: None) -> None:
+def _compiled(fn: Any) -> int:
+    """How many specialisations of ``fn`` were compiled so far."""
+    return len(sp._CACHE.get((fn, False), []))
+
+
+def test_a_gain_change_reuses_the_compiled_code(callee_packages: None) -> None:
+    sp._CACHE.pop((toy, False), None)          # (earlier tests compiled other settings)
     a = specialise(toy, {'s': _settings(), 'xp': SCALAR})
+    n = _compiled(toy)
     b = specialise(toy, {'s': _settings(), 'xp': SCALAR})
-    assert a is not b and a.__code__ is b.__code__
-    c = specialise(toy, {'s': _settings(k=2.0), 'xp': SCALAR})
-    assert c.__code__ is not a.__code__
-    # 0.0 and -0.0 are different settings (they can give different results)
-    d = specialise(toy, {'s': _settings(pair=(0.0, 3.0)), 'xp': SCALAR})
-    e = specialise(toy, {'s': _settings(pair=(-0.0, 3.0)), 'xp': SCALAR})
-    assert d.__code__ is not e.__code__
+    # other gains deciding every test the same way: the same code, their own values
+    c = specialise(toy, {'s': _settings(k=2.0, gain=-3.0, pair=(-0.0, 4.0)), 'xp': SCALAR})
+    assert _compiled(toy) == n
+    assert a.__code__.co_code == b.__code__.co_code == c.__code__.co_code
+    for x in (-2.0, -0.0, 0.0, 0.7, 3.0):
+        s = _settings(k=2.0, gain=-3.0, pair=(-0.0, 4.0))
+        assert [repr(v) for v in c(s, x, SCALAR)] == [repr(v) for v in toy(s, x, SCALAR)]
+    # a gain that decides a test the other way (s.k > 0.0) is a new specialisation
+    d = specialise(toy, {'s': _settings(k=-1.0), 'xp': SCALAR})
+    assert _compiled(toy) == n + 1 and d.__code__.co_code != a.__code__.co_code
+    # a structural setting (a str, a bool) is always its own specialisation
+    specialise(toy, {'s': _settings(mode='neg'), 'xp': SCALAR})
+    assert _compiled(toy) == n + 2
 
 
 def test_an_object_attribute_stays_live_and_is_rebound() -> None:
@@ -117,9 +137,19 @@ def test_an_object_attribute_stays_live_and_is_rebound() -> None:
     s2.table[0] = 10.0                # a different array: same code, its own closure
     f1 = specialise(toy, {'s': s1, 'xp': SCALAR})
     f2 = specialise(toy, {'s': s2, 'xp': SCALAR})
-    assert f1.__code__ is f2.__code__
+    assert f1.__code__.co_code == f2.__code__.co_code
     assert f1(s1, 1.0, SCALAR) == toy(s1, 1.0, SCALAR)
     assert f2(s2, 1.0, SCALAR) == toy(s2, 1.0, SCALAR) != f1(s1, 1.0, SCALAR)
+
+
+def test_a_gain_python_would_fold_keeps_its_value() -> None:
+    """``1.0 / s.k`` with k = 0: not folded at specialisation, raises where it runs."""
+    fast = specialise(divide, {'s': _settings(k=4.0)})
+    assert fast(_settings(k=4.0), 2.0) == divide(_settings(k=4.0), 2.0) == 0.125
+    zero = specialise(divide, {'s': _settings(k=0.0)})
+    assert zero(_settings(k=0.0), -1.0) == 0.0           # the branch without the division
+    with pytest.raises(ZeroDivisionError):
+        zero(_settings(k=0.0), 1.0)
 
 
 def test_a_rebound_global_callee_is_seen(monkeypatch: pytest.MonkeyPatch,

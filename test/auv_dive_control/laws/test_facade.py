@@ -10,6 +10,7 @@ from auv_dive_control.laws import (ControllerSnapshot, law_names, make_batch_con
                                    make_controller, update_params, validate)
 from auv_dive_control.reference import Reference, SinusoidReference
 from auv_dive_control.state import VehicleState
+from auv_dive_core import specialise as specialise_module
 
 LAWS = law_names()
 
@@ -256,8 +257,10 @@ def test_the_specialised_step_is_the_step_bit_for_bit(law: str, changes: dict) -
         a, b = fast.step(state, ref, 0.02), plain.step(state, ref, 0.02)
         assert repr(a) == repr(b), k
         assert fast.internals().tobytes() == plain.internals().tobytes(), k
-    # a live update re-specialises for the new settings
+    # a live gain update re-specialises for the new settings, without compiling anew
+    compiled = sum(map(len, specialise_module._CACHE.values()))
     update_params(fast, {'k3' if law != 'pid' else 'kp_z': 3.0})
+    assert sum(map(len, specialise_module._CACHE.values())) == compiled
     update_params(plain, {'k3' if law != 'pid' else 'kp_z': 3.0})
     plain._step = plain.spec.step
     for state, ref in walk[:50]:
