@@ -38,13 +38,17 @@ import ast
 import copy
 import inspect
 import operator
+import os
 import struct
 import textwrap
 import types
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-__all__ = ['specialise', 'SPECIALISE_PACKAGES']
+__all__ = ['specialise', 'SPECIALISE_PACKAGES', 'ENV_SWITCH']
+
+#: ``AUV_DIVE_SPECIALISE=0`` turns specialisation off (every function runs as written)
+ENV_SWITCH = 'AUV_DIVE_SPECIALISE'
 
 #: functions of modules under these package prefixes are specialised at their call sites
 SPECIALISE_PACKAGES: tuple[str, ...] = ('auv_dive_',)
@@ -176,7 +180,8 @@ def specialise(fn: Callable[..., Any], bound: Mapping[str | int, Any],
     ``bound`` maps a parameter (its name, or its position among the positional ones) to
     the value it will always be passed. The result takes the same arguments as ``fn``.
     ``fn`` itself is returned when it cannot be specialised (no source, a closure, a
-    generator, a bound parameter it reassigns, ``global``/``nonlocal``).
+    generator, a bound parameter it reassigns, ``global``/``nonlocal``), and always with
+    the environment variable ``AUV_DIVE_SPECIALISE=0`` (run the code as written).
 
     ``zero_products``: also drop the terms of a sum that are products with a literal
     ``0.0`` factor (e.g. a vehicle's zero coefficients in its dynamics). Exact for finite
@@ -184,7 +189,8 @@ def specialise(fn: Callable[..., Any], bound: Mapping[str | int, Any],
     specialised ``-0.0``); a non-finite operand no longer turns the dropped term NaN. Not
     passed on to the functions it calls.
     """
-    if not isinstance(fn, types.FunctionType) or fn.__closure__ or not bound:
+    if (not isinstance(fn, types.FunctionType) or fn.__closure__ or not bound
+            or os.environ.get(ENV_SWITCH, '1') == '0'):
         return fn
     code = fn.__code__
     if code.co_flags & (inspect.CO_GENERATOR | inspect.CO_COROUTINE
@@ -459,6 +465,10 @@ class _Folder(ast.NodeTransformer):
     # -- aliases: names assigned once at the top of the body --------------------------
     def scan_aliases(self, fdef: ast.FunctionDef) -> None:
         fdef.body = [part for stmt in fdef.body for part in _split(stmt)]
+        # a name a nested def or lambda reads stays a variable (those are left as written)
+        nested = {n.id for scope in ast.walk(fdef) if scope is not fdef and isinstance(
+                  scope, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef))
+                  for n in ast.walk(scope) if isinstance(n, ast.Name)}
         for stmt in fdef.body:
             target: ast.expr | None = None
             value: ast.expr | None = None
@@ -479,7 +489,7 @@ class _Folder(ast.NodeTransformer):
             else:
                 continue
             if isinstance(target, ast.Name):
-                if self.counts.get(target.id, 0) != 1:
+                if self.counts.get(target.id, 0) != 1 or target.id in nested:
                     continue
                 if _simple(v) and (type(v) is float or not _has_float(v)):
                     self.consts[target.id] = (v, path)
@@ -492,7 +502,7 @@ class _Folder(ast.NodeTransformer):
             elif (isinstance(target, ast.Tuple) and type(v) is tuple and _simple(v)
                   and len(v) == len(target.elts)
                   and all(isinstance(e, ast.Name) and self.counts.get(e.id, 0) == 1
-                          for e in target.elts)):
+                          and e.id not in nested for e in target.elts)):
                 for i, (e, x) in enumerate(zip(target.elts, v)):
                     sub = None if path is None else path + (i,)
                     self.consts[e.id] = (x, sub)          # type: ignore[attr-defined]

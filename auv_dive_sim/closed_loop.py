@@ -130,7 +130,7 @@ def measurement_to_state(meas: Measurement) -> VehicleState | BatchState:
     """
     eta = np.asarray(meas.eta, dtype=float)
     nu = body_velocity_over_ground(eta, meas.nu, meas.z_dot)
-    if np.ndim(meas.z_dot) == 0:
+    if type(meas.z_dot) is float or np.ndim(meas.z_dot) == 0:     # (one vehicle: a float)
         return VehicleState(float(meas.t), eta, nu, float(meas.z_dot),
                             float(meas.pitch_torque))
     return BatchState(float(meas.t), eta, nu, np.asarray(meas.z_dot, dtype=float),
@@ -141,7 +141,7 @@ def measured_state(meas: Measurement) -> VehicleState | BatchState:
     """Return the state with the measured ``nu`` as it is (a ``nu`` that needs no dfz)."""
     eta = np.asarray(meas.eta, dtype=float)
     nu = np.array(meas.nu, dtype=float)
-    if np.ndim(meas.z_dot) == 0:
+    if type(meas.z_dot) is float or np.ndim(meas.z_dot) == 0:
         return VehicleState(float(meas.t), eta, nu, float(meas.z_dot),
                             float(meas.pitch_torque))
     return BatchState(float(meas.t), eta, nu, np.asarray(meas.z_dot, dtype=float),
@@ -262,7 +262,8 @@ def _loop(plant: Plant, controller: Any, read: Callable[[Any, int], None],
         out = controller.control(state if xp.all(active) else _masked(state, active))
         tr = plant.truth() if truth else None
         tau, ref = out.tau, out.ref
-        eta = meas.eta
+        # rows of a batch; one vehicle: Python floats (numpy scalars cost several times more)
+        eta = meas.eta if batched else meas.eta.tolist()
         e_z = eta[2] - ref.z_d
         c_t[k], c_zd[k], c_zdd[k] = meas.t, ref.z_d, ref.z_d_dot
         c_z[k], c_zdot[k], c_th[k], c_q[k] = eta[2], meas.z_dot, eta[4], state.nu[4]
@@ -275,7 +276,7 @@ def _loop(plant: Plant, controller: Any, read: Callable[[Any, int], None],
             observer(Period(k, meas, state, out, tr, plant))
         rows = xp.where(active, k + 1.0, rows)
         ok = xp.isfinite(tau) & (abs(e_z) < stop_error) & (
-            np.isfinite(eta).all(axis=0) if batched else all(map(math.isfinite, eta.tolist())))
+            np.isfinite(eta).all(axis=0) if batched else all(map(math.isfinite, eta)))
         stopped = xp.where(xp.where(ok, False, active), meas.t, stopped)
         active = xp.where(ok, active, False)
         if not xp.any(active):

@@ -5,12 +5,15 @@ extension (issue 11: planar regressor, composite learning every 0.1 s, fin model
 issue-9 target was <= 20 us with the 68-entry basis), and >= 150 simulated s per wall s for
 the closed loop (REMUS 100, fins, 50 Hz, through the controller runtime). Step times are
 the best of a few repeats, in wall and in CPU time of this process (the CPU figure is less
-disturbed by other jobs on a shared machine); the batch figure is one
-``make_batch_controller`` step of n vehicles (the campaign path).
+disturbed by other jobs on a shared machine), and so are the closed-loop figures (after a
+warm-up run: building the specialised law and model is a one-time cost, printed on its
+own); the batch figure is one ``make_batch_controller`` step of n vehicles (the campaign
+path).
 Run: ``python bench/bench_controller.py``.
 """
 from __future__ import annotations
 
+import gc
 import time
 
 import numpy as np
@@ -39,7 +42,7 @@ def _states(n: int) -> list:
     return out
 
 
-def bench_steps(states: list, repeats: int = 3) -> None:
+def bench_steps(states: list, repeats: int = 5) -> None:
     for law in law_names():
         best = best_cpu = float('inf')
         for _ in range(repeats):
@@ -110,24 +113,37 @@ def bench_basis(n: int = 20000) -> None:
     print(f'basis with np.kron      {(t2 - t1) / (n // 10) * 1e6:7.2f} us/call')
 
 
-def bench_closed_loop(duration: float = 60.0) -> None:
+def bench_closed_loop(duration: float = 60.0, repeats: int = 5) -> None:
+    """
+    Simulated s per wall s of the headless closed loop, best of ``repeats`` runs.
+
+    A 2 s run first builds what the loop specialises (law, reference stage, model
+    derivative: a one-time cost, printed by :func:`bench_specialise`); each timed run
+    starts after a garbage collection.
+    """
     for model, mode in (('remus100', 'fins'), ('remus100', 'ideal'), ('diving3', 'ideal')):
+        run_scenario(make_controller({'law': 'robust'}),
+                     ScenarioConfig(model=model, duration=2.0, actuator_mode=mode))
         cfg = ScenarioConfig(model=model, duration=duration, actuator_mode=mode)
-        t0, c0 = time.perf_counter(), time.process_time()
-        run_scenario(make_controller({'law': 'robust'}), cfg)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        best = best_cpu = float('inf')
+        for _ in range(repeats):
+            gc.collect()
+            t0, c0 = time.perf_counter(), time.process_time()
+            run_scenario(make_controller({'law': 'robust'}), cfg)
+            best = min(best, time.perf_counter() - t0)
+            best_cpu = min(best_cpu, time.process_time() - c0)
         print(f'loop  {model:<9} {mode:<6} robust, physics {cfg.physics_dt} s, control '
-              f'{cfg.control_rate_hz:g} Hz: {duration / wall:6.1f} simulated s per wall s, '
-              f'{duration / cpu:6.1f} per CPU s')
+              f'{cfg.control_rate_hz:g} Hz: {duration / best:6.1f} simulated s per wall s, '
+              f'{duration / best_cpu:6.1f} per CPU s (best of {repeats} x {duration:g} s)')
 
 
 def main() -> None:
     bench_specialise()
+    bench_closed_loop()       # first: the step benchmarks' inputs would slow its collections
     states = _states(3000)
     bench_steps(states)
     bench_batch()
     bench_basis()
-    bench_closed_loop()
 
 
 if __name__ == '__main__':

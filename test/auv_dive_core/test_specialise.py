@@ -56,6 +56,14 @@ def toy(s: Settings, x: float, xp: Any) -> tuple[float, float]:
     return w, xp.logical_or(y > 1.0, not inner.on)
 
 
+def nested(s: Settings, xs: list[float]) -> list[float]:
+    """A lambda reading a name assigned from the settings (left as written)."""
+    k = s.k
+    mode = s.mode
+    scale = (lambda v: k * v) if mode == 'double' else (lambda v: -v)
+    return sorted(map(scale, xs), key=lambda v: abs(v - k))
+
+
 def divide(s: Settings, x: float) -> float:
     """A division by a gain on one branch only."""
     if x > 0.0:
@@ -161,6 +169,14 @@ def test_a_rebound_global_callee_is_seen(monkeypatch: pytest.MonkeyPatch,
     assert after == toy(s, 1.0, SCALAR) != before
 
 
+def test_a_nested_scope_keeps_the_names_it_reads() -> None:
+    for mode in ('double', 'plain'):
+        s = _settings(mode, k=1.5)
+        fast = specialise(nested, {'s': s})
+        assert fast is not nested
+        assert fast(s, [3.0, -1.0, 0.5]) == nested(s, [3.0, -1.0, 0.5])
+
+
 def test_tracebacks_point_at_the_source_line() -> None:
     fast = specialise(raising, {'s': _settings('plain')})
     assert fast is not raising
@@ -177,6 +193,10 @@ def test_what_cannot_be_specialised_is_returned_as_is(tmp_path: Any,
         return s.k + len(tmp_path.parts)
 
     assert specialise(closure, {'s': _settings()}) is closure
+    monkeypatch.setenv(sp.ENV_SWITCH, '0')               # switched off: as written
+    assert specialise(toy, {'s': _settings(), 'xp': SCALAR}) is toy
+    monkeypatch.delenv(sp.ENV_SWITCH)
+    assert specialise(toy, {'s': _settings(), 'xp': SCALAR}) is not toy
     assert specialise(len, {0: 'x'}) is len
     assert specialise(toy, {}) is toy
     with pytest.raises(ValueError, match='no positional parameter 5'):
