@@ -84,6 +84,9 @@ _CLOCK_JUMP = 25
 _MAX_LAG = 5.0
 #: follow mode: no shared clock message for this long (steady s) is reported as stalled
 _CLOCK_STALL = 1.0
+#: lockstep clock owner: until every peer has published once, the pending /clock is
+#: published again after this long (steady s) without the peers' first state
+_CLOCK_NUDGE = 2.0
 #: free-running: a tick this many periods late is reported as behind the pace
 _BEHIND_PERIODS = 5
 #: free-running timers never fire faster than this (a high real_time_factor catches up)
@@ -442,6 +445,8 @@ class SimulatorNode(Node):
         self._have_command = False   # lockstep: the pending state's command is in hand
         self._peer_stamp: dict[str, int] = {}       # latest state stamp of each peer, ns
         self._peer_lost: set[str] = set()           # peers not waited for until caught up
+        self._clock_msg: ClockMsg | None = None      # the last /clock published
+        self._nudge_ns = 0                           # when it was last published again
         for ns in self.peers:
             self.create_subscription(Odometry, f'{ns}/{contract.ODOM}',
                                      self._guard(self._peer_state(ns)), contract.QOS_STATE)
@@ -771,6 +776,29 @@ class SimulatorNode(Node):
             self._update_health()
         return len(lost) == len(behind)
 
+    def _nudge_peers(self) -> None:
+        """
+        Clock owner: publish the pending /clock again while a peer has never published.
+
+        A peer starts on its first /clock. DDS matches the two ends of a topic one after
+        the other: this writer can count the peer's reader (``_peers_listen``) before that
+        reader knows the writer, and a volatile reader never gets what was published before
+        it matched, so the first /clock can be lost and the peer would wait until this
+        owner gives up on it (``start_timeout``). Every ``_CLOCK_NUDGE`` s of waiting the
+        same time goes out again (a peer takes a time it has as nothing new), until every
+        peer not lost has published a state. A bag of such a start holds that first clock
+        more than once.
+        """
+        msg, pending = self._clock_msg, self._pending_ns
+        if (msg is None or pending is None or self._clock_pub is None
+                or all(ns in self._peer_stamp or ns in self._peer_lost for ns in self.peers)):
+            return
+        now = time.monotonic_ns()
+        if now - max(self._wait_start_ns, self._nudge_ns) < _CLOCK_NUDGE * _NS:
+            return
+        self._nudge_ns = now
+        self._clock_pub.publish(msg)
+
     def _try_advance(self) -> None:
         """Lockstep: integrate the pending period once its command is in and it is due."""
         if self._have_command and self._due():
@@ -817,6 +845,8 @@ class SimulatorNode(Node):
         if self.started and left is not None and left <= 0:
             self._finish(0)      # duration lowered live to the current time or below
             return
+        if self.lockstep and self.peers:
+            self._nudge_peers()
         if self.lockstep and self._have_command:
             self._try_advance()                   # a peer's time-out may make it due
         elif self.lockstep and self._pending_ns is not None:
@@ -853,7 +883,8 @@ class SimulatorNode(Node):
         fins.header.stamp = stamp
         self._fins_pub.publish(fins)
         if self._clock_pub is not None:
-            self._clock_pub.publish(ClockMsg(clock=stamp))
+            self._clock_msg = ClockMsg(clock=stamp)
+            self._clock_pub.publish(self._clock_msg)
         odom_ned = cv.state_to_odometry(t, m.eta.tolist(), m.nu.tolist(), m.z_dot, ned=True,
                                         out=self._odom_ned_msg)
         odom_ned.header.stamp = stamp

@@ -263,6 +263,29 @@ def _safe_rows(bag_dir: Path, ns: str) -> int:
     return n
 
 
+def _clock_times(bag_dir: Path) -> list[tuple[int, int]]:
+    """(clock time ns, publish time ns) of every /clock message, in recording order."""
+    return [(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec, raw.publish_time)
+            for raw, msg in open_bag(bag_dir).decoded(['/clock'])]
+
+
+def _first_of_each_clock(bag_dir: Path) -> dict[int, int]:
+    """Clock time -> publish time of its first message."""
+    out: dict[int, int] = {}
+    for t, sent in _clock_times(bag_dir):
+        if t not in out or sent < out[t]:
+            out[t] = sent
+    return out
+
+
+def _repeats_of_the_first(bag_dir: Path) -> int:
+    """How many /clock messages repeat the first clock time (and no other is repeated)."""
+    times = [t for t, _ in _clock_times(bag_dir)]
+    first = min(times)
+    assert all(times.count(t) == 1 for t in set(times) if t != first), 'a later clock repeats'
+    return times.count(first) - 1
+
+
 def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> None:
     plan = bringup_plan.plan_run(bringup_plan.RunOptions(
         out=tmp_path / 'run', duration=8.0, vehicles=('auv1', 'auv2'),
@@ -274,7 +297,10 @@ def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> Non
     counts = {t: i.count for t, i in open_bag(plan.bag).topics.items()}
     for ns in ('/auv1', '/auv2'):
         assert counts[f'{ns}/odom'] == 401 and counts[f'{ns}/cmd/pitch_torque'] == 401, counts
-    assert counts['/clock'] == 401          # one clock, from auv1's simulator
+    # one clock, from auv1's simulator; its first time may repeat while auv2 has not
+    # published (the owner publishes it again, doc/nodes.md "Namespaces and a shared clock")
+    clock = _first_of_each_clock(plan.bag)
+    assert len(clock) == 401 and counts['/clock'] - 401 == _repeats_of_the_first(plan.bag)
     n1, rms1, zd1 = _vehicle_errors(plan.bag, '/auv1')
     n2, rms2, zd2 = _vehicle_errors(plan.bag, '/auv2')
     assert n1 == n2 == 401
@@ -286,8 +312,8 @@ def test_two_vehicles_in_one_graph_one_bag(tmp_path: Path, ros_env: dict) -> Non
     for ns in ('/auv1', '/auv2'):
         assert _safe_rows(plan.bag, ns) == 0, ns
     bag = open_bag(plan.bag)
-    sent = {topic: sorted(r.publish_time for r in bag.messages([topic]))
-            for topic in ('/clock', '/auv2/odom')}
+    sent = {'/clock': sorted(clock.values()),
+            '/auv2/odom': sorted(r.publish_time for r in bag.messages(['/auv2/odom']))}
     order = [t for pair in zip(sent['/clock'], sent['/auv2/odom']) for t in pair]
     assert len(order) == 802 and order == sorted(order)
     _no_tracebacks(plan.out)

@@ -31,6 +31,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from auv_dive_ros import conversions as cv
 from auv_dive_ros import contract
 from auv_dive_sim import frames
+from auv_dive_sim import node as sim_node
 from auv_dive_sim.node import (COVARIANCE_FLOOR, CommandArbiter, SimulatorNode,
                                odometry_covariances)
 from auv_dive_sim.plant import SimConfig
@@ -220,6 +221,55 @@ def test_lockstep_owner_marks_a_silent_peer_lost_until_it_catches_up(ros_env: di
         assert node.k == 2 and not node._due()               # 0.04 s: the peer is at 0.02 s
         node._wait_start_ns -= 1 * _NS_S                     # seen: command_timeout applies
         assert node._due() and node._peer_lost == {'/auv2'}
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_lockstep_owner_publishes_the_clock_again_until_each_peer_has_published(
+        ros_env: dict) -> None:
+    """A peer whose /clock reader matched after the first clock still gets one (no stall
+    until start_timeout): the owner repeats the pending clock every _CLOCK_NUDGE s of
+    waiting, only until every peer has published a state."""
+    nudge = int(sim_node._CLOCK_NUDGE * _NS_S) + 1
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = SimulatorNode(context=context, parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('lockstep_peers', value=['auv2', 'auv3']),
+            Parameter('start_timeout', value=20.0), Parameter('command_timeout', value=5.0),
+            Parameter('wait_for_subscribers', value=['odom'])])
+        sent: list[int] = []
+        node._clock_pub.publish = lambda msg: sent.append(cv.stamp_to_nanoseconds(msg.clock))
+        node.params.values['start_timeout'] = 0.0          # start without subscribers
+        node._on_start()
+        node.params.values['start_timeout'] = 20.0
+        assert sent == [0]
+        node._on_watchdog()                                # too early: not yet
+        assert sent == [0]
+        node._wait_start_ns -= nudge
+        node._on_watchdog()
+        node._on_watchdog()                                # once per interval, not per call
+        assert sent == [0, 0]
+        node._nudge_ns -= nudge
+        node._on_watchdog()
+        assert sent == [0, 0, 0]
+        state = Odometry()
+        state.header.stamp = cv.seconds_to_stamp(0.0)
+        node._peer_state('/auv2')(state)                   # one peer is in, /auv3 is not
+        node._nudge_ns -= nudge
+        node._on_watchdog()
+        assert sent == [0, 0, 0, 0]
+        node._peer_state('/auv3')(state)                   # every peer has published
+        node._nudge_ns -= nudge
+        node._on_watchdog()
+        assert sent == [0, 0, 0, 0] and node.k == 0        # (no command yet)
+        node._have_command = True
+        node._try_advance()
+        assert node.k == 1 and sent == [0, 0, 0, 0, 20 * 1_000_000]
+        node._wait_start_ns -= nudge
+        node._on_watchdog()                                # peers known: no repeats
+        assert sent[-1] == 20 * 1_000_000 and len(sent) == 5
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
@@ -704,7 +754,10 @@ def test_lockstep_vehicles_share_one_time(config_dir: Path, tmp_path: Path,
         full = [k * 20 * MS for k in range(101)]
         assert _stamps(probe, '/auv1/odom') == full and _stamps(probe, '/auv2/odom') == full
         ticks = [cv.stamp_to_nanoseconds(m.clock) for _, m in clock]
-        assert ticks == full
+        # (the first clock is repeated while a peer has not published: its reader may match
+        # after the first one went out)
+        assert [t for i, t in enumerate(ticks) if i == 0 or t != ticks[i - 1]] == full
+        assert all(t == 0 for i, t in enumerate(ticks) if i > 0 and t == ticks[i - 1])
         rx_clock = {cv.stamp_to_nanoseconds(m.clock): t for t, m in clock}
         rx2 = {cv.stamp_to_nanoseconds(m.header.stamp): t for t, m in odom2}
         # auv1's controller stalls at 0.5 s: the peer's next state waits for the clock.
