@@ -148,7 +148,7 @@ class ScalarBackend:
     n: int | None = None
     name = 'scalar'
     #: the one-line methods as expressions, for :func:`auv_dive_core.specialise.specialise`
-    #: (each the method's own return expression; ``test_backend`` checks they agree)
+    #: (each the method's own return expression; test_specialise checks they agree)
     inline_templates: dict[str, str] = {
         'where': 'lambda cond, a, b: a if cond else b',
         'clip': 'lambda x, lo, hi: lo if x < lo else (hi if x > hi else x)',
